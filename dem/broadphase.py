@@ -26,6 +26,15 @@ class BroadphaseKernels:
         return c[0] + d[0] * (c[1] + d[1] * c[2])
 
     @ti.func
+    def _may_touch(self, i, j):
+        """False for two members of one clump (rigidly joined: never in contact)."""
+        ok = True
+        if ti.static(self.features.clumps):
+            ci = self.ball_clump[i]
+            ok = ci < 0 or ci != self.ball_clump[j]
+        return ok
+
+    @ti.func
     def _bin(self):
         """Counting sort of the balls into cells: cell_start, cell_balls, ball_cell."""
         ncell = self.grid_dims[None][0] * self.grid_dims[None][1] * self.grid_dims[None][2]
@@ -69,7 +78,7 @@ class BroadphaseKernels:
                             cid = self.cell_id(cc)
                             for q in range(self.cell_start[cid], self.cell_start[cid + 1]):
                                 j = self.cell_balls[q]
-                                if j > i:
+                                if j > i and self._may_touch(i, j):
                                     cut = ri + self.radius[j] + skin
                                     if (self.pos[j] - xi).norm_sqr() < cut * cut:
                                         cnt += 1
@@ -140,6 +149,9 @@ class BroadphaseKernels:
         self._permute_int(self.ball_cell)
         if ti.static(self.features.body_forces):
             self._permute_vec(self.body_force)
+        if ti.static(self.features.clumps):
+            self._permute_int(self.ball_clump)
+            self._permute_vec(self.member_offset)
         ti.loop_config(serialize=self.serial)
         for s in range(self.n_balls):
             self.cell_balls[s] = s
@@ -165,7 +177,7 @@ class BroadphaseKernels:
                             cid = self.cell_id(cc)
                             for q in range(self.cell_start[cid], self.cell_start[cid + 1]):
                                 j = self.cell_balls[q]
-                                if j > i:
+                                if j > i and self._may_touch(i, j):
                                     cut = ri + self.radius[j] + skin
                                     if (self.pos[j] - xi).norm_sqr() < cut * cut:
                                         self.nbr_new[k] = j

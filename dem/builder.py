@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 
 import numpy as np
 
@@ -61,6 +62,8 @@ class SceneBuilder:
         self._balls: list[tuple] = []   # (radius, pos, vel, omega, material name, where)
         self._walls: list[dict] = []
         self._forces: dict[int, np.ndarray] = {}
+        self._templates: list = []          # Template objects, in first-use order
+        self._clumps: list[tuple] = []     # (template index, pos, quat, vel, omega, material, where)
 
     # ---- materials -------------------------------------------------------------------
     def add_material(self, material: Material | None = None, **params) -> Material:
@@ -114,6 +117,64 @@ class SceneBuilder:
         if not self._balls:
             return np.zeros((0, 3)), np.zeros(0)
         return np.array([b[1] for b in self._balls]), np.array([b[0] for b in self._balls])
+
+    # ---- clumps ----------------------------------------------------------------------
+    def _template_index(self, template, key: str) -> int:
+        from .clumps import as_template
+        is_path = isinstance(template, (str, os.PathLike))
+        for k, (src, _) in enumerate(self._templates):
+            if src is template or (is_path and isinstance(src, (str, os.PathLike))
+                                   and os.fspath(src) == os.fspath(template)):
+                return k
+        self._templates.append((template, as_template(template, key)))
+        return len(self._templates) - 1
+
+    def add_clump(self, template, position, orientation="random", velocity=(0.0, 0.0, 0.0),
+                  angular_velocity=(0.0, 0.0, 0.0), material: str | None = None, scale: float = 1.0,
+                  seed: int | None = None, where: str | None = None) -> int:
+        """Add a rigid clump of ``template`` (a ``dem.clumps.Template``, a
+        ``shapes.ClumpTemplate`` or a template .npz file) with its centroid at ``position``
+        (m); orientation: unit quaternion (w, x, y, z) body → world, or "random" (uniform,
+        from ``seed``); velocity (m/s); angular velocity (rad/s, world); scale multiplies
+        the template's lengths. Its mass and inertia come from the template's true shape
+        at the material's density. Returns the clump index."""
+        from .clumps import random_quaternions, unit_quaternion
+        k = len(self._clumps)
+        w = where or f"clumps[{k}]"
+        s = _positive(scale, f"{w}.scale", "-")
+        t = self._template_index(template, f"{w}.template")
+        if isinstance(orientation, str):
+            if orientation != "random":
+                raise ConfigError(f"{w}.orientation", orientation, 'must be 4 numbers (w, x, y, z) or "random"')
+            q = random_quaternions(1, np.random.default_rng(seed if seed is not None else k))[0]
+        else:
+            q = unit_quaternion(orientation, f"{w}.orientation")
+        self._clumps.append((t, _vec3(position, f"{w}.position", "m"), q, _vec3(velocity, f"{w}.velocity", "m/s"),
+                             _vec3(angular_velocity, f"{w}.angular_velocity", "rad/s"), material, w, s))
+        return k
+
+    def add_clumps(self, template, positions, orientation="random", velocity=None, material: str | None = None,
+                   scale=1.0, seed: int = 0) -> range:
+        """Add many clumps of one template at ``positions`` (M,3) m, randomly oriented
+        (from ``seed``) unless ``orientation`` is one quaternion (w, x, y, z); velocity
+        (M,3) m/s; scale: one factor or (M,) factors."""
+        from .clumps import random_quaternions
+        positions = np.asarray(positions, float).reshape(-1, 3)
+        scale = np.broadcast_to(np.asarray(scale, float), (len(positions),))
+        vel = np.zeros_like(positions) if velocity is None else np.broadcast_to(np.asarray(velocity, float), positions.shape)
+        quats = (random_quaternions(len(positions), np.random.default_rng(seed)) if isinstance(orientation, str)
+                 and orientation == "random" else [orientation] * len(positions))
+        start = len(self._clumps)
+        for p, q, v, s in zip(positions, quats, vel, scale):
+            self.add_clump(template, p, q, v, material=material, scale=float(s))
+        return range(start, len(self._clumps))
+
+    def clump_spheres(self) -> tuple[np.ndarray, np.ndarray]:
+        """Centroids (m) and bounding radii (m) of the clumps added so far."""
+        if not self._clumps:
+            return np.zeros((0, 3)), np.zeros(0)
+        return (np.array([c[1] for c in self._clumps]),
+                np.array([self._templates[c[0]][1].bounding_radius * c[7] for c in self._clumps]))
 
     # ---- walls -----------------------------------------------------------------------
     def _wall(self, kind: str, name, material, where, **geo) -> int:
@@ -177,14 +238,22 @@ class SceneBuilder:
                 raise ConfigError(key, name, f"unknown material; defined: {', '.join(names)}")
             return tab_index[name]
 
-        n = len(self._balls)
-        radius = np.array([b[0] for b in self._balls], float)
-        pos = np.array([b[1] for b in self._balls], float).reshape(n, 3)
-        vel = np.array([b[2] for b in self._balls], float).reshape(n, 3)
-        omg = np.array([b[3] for b in self._balls], float).reshape(n, 3)
-        bmat = np.array([mat(b[4], f"{b[5]}.material") for b in self._balls], np.int32)
+        clumps, members = self._clump_table(mat)
+        balls = self._balls + members
+        n = len(balls)
+        radius = np.array([b[0] for b in balls], float)
+        pos = np.array([b[1] for b in balls], float).reshape(n, 3)
+        vel = np.array([b[2] for b in balls], float).reshape(n, 3)
+        omg = np.array([b[3] for b in balls], float).reshape(n, 3)
+        bmat = np.array([mat(b[4], f"{b[5]}.material") for b in balls], np.int32)
         dens = np.array([self.materials[m].density for m in bmat], float)
         mass = dens * 4.0 / 3.0 * math.pi * radius ** 3
+        if clumps.count:
+            # a member's mass is the clump's effective mass at that member (see Model)
+            mem = clumps.ball_clump >= 0
+            c = clumps.ball_clump[mem]
+            d2 = np.sum(clumps.member_offset[mem] ** 2, axis=1)
+            mass[mem] = 1.0 / (1.0 / clumps.mass[c] + d2 / clumps.moments[c].min(axis=1))
         inertia = 0.4 * mass * radius ** 2
 
         walls = Walls()
@@ -239,9 +308,44 @@ class SceneBuilder:
         body = np.zeros((n, 3))
         for i, f in self._forces.items():
             body[i] = f
-        feats = dataclasses.replace(feats, body_forces=bool(self._forces))
+        feats = dataclasses.replace(feats, body_forces=bool(self._forces), clumps=clumps.count > 0)
         return Model(radius=radius, mass=mass, inertia=inertia, material=bmat, position=pos, velocity=vel,
-                     angular_velocity=omg, materials=table, walls=walls, features=feats, body_force=body)
+                     angular_velocity=omg, materials=table, walls=walls, features=feats, body_force=body,
+                     clumps=clumps)
+
+    def _clump_table(self, mat):
+        """The ``ClumpSet`` and the member balls (appended after the free balls)."""
+        from .clumps import ClumpSet, quaternion_matrix
+        n_free = len(self._balls)
+        cs = ClumpSet(templates=[t[1] for t in self._templates])
+        if not self._clumps:
+            cs.ball_clump = -np.ones(n_free, np.int32)
+            cs.member_offset = np.zeros((n_free, 3))
+            return cs, []
+        members, first, owner, offset = [], [n_free], [], []
+        tpl, pos, quat, vel, omg, cmat, cmass, cmom, scales = [], [], [], [], [], [], [], [], []
+        for k, (t, p, q, v, w, material, where, s) in enumerate(self._clumps):
+            T = cs.templates[t]
+            m = mat(material, f"{where}.material")
+            rho = self.materials[m].density
+            R = quaternion_matrix(q)
+            for c, r in zip(T.centres * s, T.radii * s):
+                x = p + R @ c
+                members.append((float(r), x, v + np.cross(w, x - p), w.copy(), material, where))
+                owner.append(k)
+                offset.append(c)
+            first.append(first[-1] + T.n_spheres)
+            tpl.append(t); pos.append(p); quat.append(q); vel.append(v); omg.append(w); cmat.append(m)
+            cmass.append(rho * T.volume * s ** 3); cmom.append(rho * T.principal_moments * s ** 5); scales.append(s)
+        cs.template = np.array(tpl, np.int32)
+        cs.position, cs.orientation = np.array(pos), np.array(quat)
+        cs.velocity, cs.angular_velocity = np.array(vel), np.array(omg)
+        cs.mass, cs.moments, cs.material = np.array(cmass), np.array(cmom), np.array(cmat, np.int32)
+        cs.first = np.array(first, np.int32)
+        cs.scale = np.array(scales, float)
+        cs.ball_clump = np.concatenate([-np.ones(n_free, np.int32), np.array(owner, np.int32)])
+        cs.member_offset = np.concatenate([np.zeros((n_free, 3)), np.array(offset)])
+        return cs, members
 
 
 def load_triangles(mesh, key: str) -> np.ndarray:

@@ -12,6 +12,7 @@ import taichi as ti
 
 from . import state as state_mod
 from .broadphase import BroadphaseKernels
+from .clump_motion import ClumpKernels
 from .errors import CapacityError
 from .forces import ForceKernels, S_BALL_CONTACTS, S_WALL_CONTACTS, S_MAX_OVERLAP, S_MAX_FN, S_MAX_RATIO, S_STRAIN
 from .integrate import IntegratorKernels
@@ -76,7 +77,7 @@ def _grid_shape(model: Model, skin: float):
 
 
 @ti.data_oriented
-class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ProbeKernels):
+class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ClumpKernels, ProbeKernels):
     """Fields and kernels of one scene. ``skin`` (m) is the Verlet-list margin."""
 
     def __init__(self, model: Model, real, gravity, skin: float, caps: state_mod.Capacities | None = None,
@@ -176,6 +177,23 @@ class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ProbeKernels):
         return {"position": self.pos.to_numpy()[:n][slot], "velocity": self.vel.to_numpy()[:n][slot],
                 "angular_velocity": self.omega.to_numpy()[:n][slot], "radius": self.radius.to_numpy()[:n][slot],
                 "mass": self.mass.to_numpy()[:n][slot], "force": self.force.to_numpy()[:n][slot]}
+
+    def clump_arrays(self) -> dict[str, np.ndarray]:
+        """Clumps (scene order): template index, centroid position (m), orientation
+        (w, x, y, z), velocity (m/s), angular velocity (rad/s, world), angular momentum
+        (kg·m²/s, world), material, scale (factor on the template's lengths), and per ball
+        its clump (−1 for a free ball)."""
+        cs = self.model.clumps
+        m = self.n_clumps
+        if not m:
+            return {"template": np.zeros(0, np.int32), "position": np.zeros((0, 3)), "orientation": np.zeros((0, 4)),
+                    "velocity": np.zeros((0, 3)), "angular_velocity": np.zeros((0, 3)),
+                    "angular_momentum": np.zeros((0, 3)), "material": np.zeros(0, np.int32), "scale": np.zeros(0),
+                    "ball_clump": -np.ones(self.n_balls, np.int32)}
+        return {"template": cs.template.copy(), "position": self.clump_pos.to_numpy()[:m],
+                "orientation": self.clump_quat.to_numpy()[:m], "velocity": self.clump_vel.to_numpy()[:m],
+                "angular_velocity": self.clump_omega.to_numpy()[:m], "angular_momentum": self.clump_L.to_numpy()[:m],
+                "material": cs.material.copy(), "scale": cs.scale.copy(), "ball_clump": cs.ball_clump.copy()}
 
     def slot(self, ball: int) -> int:
         """Storage slot of scene ball ``ball`` (balls are kept in cell order)."""

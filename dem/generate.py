@@ -8,11 +8,12 @@ from .errors import ConfigError
 
 
 def cloud(c: dict, where: str, avoid: tuple[np.ndarray, np.ndarray] | None = None,
-          max_attempts: int = 400) -> tuple[np.ndarray, np.ndarray]:
+          max_attempts: int = 400, radii: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Radii (m) and centres (m) of ``c["count"]`` balls placed without overlap.
 
     Radii are uniform in [radius_min, radius_max]; centres are drawn in the region so each
     ball lies entirely inside it, largest balls first (random sequential addition).
+    radii: place these radii (m) in this order instead (bounding spheres of clumps).
     avoid: (centres (K,3), radii (K,)) of balls already in the scene, which the new ones
     do not overlap either.
     """
@@ -25,7 +26,7 @@ def cloud(c: dict, where: str, avoid: tuple[np.ndarray, np.ndarray] | None = Non
     if not (rmax >= rmin):
         raise ConfigError(f"{where}.radius_max", rmax, "must be ≥ radius_min (m)")
     rng = np.random.default_rng(c["seed"])
-    radii = np.sort(rng.uniform(rmin, rmax, n))[::-1]
+    radii = np.sort(rng.uniform(rmin, rmax, n))[::-1] if radii is None else np.asarray(radii, float)
     if c["shape"] == "box":
         for key in ("lo", "hi"):
             if c[key] is None:

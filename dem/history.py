@@ -3,6 +3,7 @@
 Names:
   ball:<i>:position|velocity|angular_velocity|force        (m, m/s, rad/s, N; x, y, z)
   wall:<name|i>:force|moment|position|velocity             (N, N·m, m, m/s; x, y, z)
+  clump:<k>:position|velocity|angular_velocity|orientation (m, m/s, rad/s; orientation w x y z)
   contacts:count|ball_count|wall_count|max_normal_force|max_overlap   (-, N, m)
   energy:kinetic|strain|body|boundary|damping|local_damping|friction|total   (J)
   measure:<region>:porosity|coordination_number|stress      (-, -, Pa; stress as xx yy zz xy yz xz)
@@ -26,6 +27,7 @@ CONTACTS = ("count", "ball_count", "wall_count", "max_normal_force", "max_overla
 STRESS = ("xx", "yy", "zz", "xy", "yz", "xz")
 _BALL = ("position", "velocity", "angular_velocity", "force")
 _WALL = ("force", "moment", "position", "velocity")
+_CLUMP = ("position", "velocity", "angular_velocity", "orientation")
 _MEASURE = ("porosity", "coordination_number", "stress")
 
 
@@ -38,9 +40,10 @@ class Recorder:
 
 def _allowed(kind):
     return {"ball": "ball:<i>:" + "|".join(_BALL), "wall": "wall:<name|i>:" + "|".join(_WALL),
+            "clump": "clump:<k>:" + "|".join(_CLUMP),
             "energy": "energy:" + "|".join(ENERGIES), "contacts": "contacts:" + "|".join(CONTACTS),
             "measure": "measure:<region>:" + "|".join(_MEASURE)}.get(
-        kind, "ball:…, wall:…, contacts:…, energy:…, measure:…, simulation:dt")
+        kind, "ball:…, wall:…, clump:…, contacts:…, energy:…, measure:…, simulation:dt")
 
 
 def parse(name: str, sim, key: str = "history.record") -> Recorder:
@@ -60,6 +63,13 @@ def parse(name: str, sim, key: str = "history.record") -> Recorder:
             raise ConfigError(key, name, f"unknown wall; walls: {', '.join(sim.model.walls.names) or 'none'}") from None
         what = parts[2]
         return Recorder(name, [f"{name}:{c}" for c in XYZ], lambda s: list(s.wall_vector(g, what)))
+    if kind == "clump" and len(parts) == 3 and parts[2] in _CLUMP:
+        if not parts[1].isdigit() or int(parts[1]) >= sim.model.n_clumps:
+            raise ConfigError(key, name, f"clump index must be 0 … {sim.model.n_clumps - 1}" if sim.model.n_clumps
+                              else "the scene has no clumps")
+        k, what = int(parts[1]), parts[2]
+        comps = ("w", "x", "y", "z") if what == "orientation" else XYZ
+        return Recorder(name, [f"{name}:{c}" for c in comps], lambda s: list(s.clump_vector(k, what)))
     if kind == "energy" and len(parts) == 2 and parts[1] in ENERGIES:
         what = parts[1]
         return Recorder(name, [name], lambda s: [s.energies()[what]])

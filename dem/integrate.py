@@ -1,4 +1,5 @@
-"""Time integration: velocity Verlet (kick–drift–force–kick) with PFC local damping.
+"""Time integration: velocity Verlet (kick–drift–force–kick) with PFC local damping;
+clumps move as rigid bodies (``clump_motion``).
 
 One call of ``step`` advances the scene by one time step in a single kernel launch; it
 returns 1 when the neighbour list must be rebuilt before the next step.
@@ -16,23 +17,38 @@ class IntegratorKernels:
         g = self.gravity[None]
         ti.loop_config(serialize=self.serial)
         for i in range(self.n_balls):
-            v = self.vel[i] + 0.5 * dt * self.force[i] * self.inv_mass[i]
-            dw = 0.5 * dt * self.torque[i] * self.inv_inertia[i]
-            if ti.static(self.features.viscous):
-                # dashpots see the velocity at the end of the step, not the half-step one,
-                # so their work is second-order accurate in dt
-                self.vel_pred[i] = v + 0.5 * dt * self.force[i] * self.inv_mass[i]
-                self.omega_pred[i] = self.omega[i] + 2.0 * dw
-            self.omega[i] += dw
-            self.pos[i] += dt * v
-            self.vel[i] = v
-            body = self.mass[i] * g
-            if ti.static(self.features.body_forces):
-                body += self.body_force[i]
-            self.force[i] = body
-            self.torque[i] = ti.Vector([0.0, 0.0, 0.0])
-            if ti.static(self.features.energy):
-                self.energy_acc[E_BODY] += body.dot(v) * dt
+            if self._is_free(i):
+                v = self.vel[i] + 0.5 * dt * self.force[i] * self.inv_mass[i]
+                dw = 0.5 * dt * self.torque[i] * self.inv_inertia[i]
+                if ti.static(self.features.viscous):
+                    # dashpots see the velocity at the end of the step, not the half-step one,
+                    # so their work is second-order accurate in dt
+                    self.vel_pred[i] = v + 0.5 * dt * self.force[i] * self.inv_mass[i]
+                    self.omega_pred[i] = self.omega[i] + 2.0 * dw
+                self.omega[i] += dw
+                self.pos[i] += dt * v
+                self.vel[i] = v
+                body = self.mass[i] * g
+                if ti.static(self.features.body_forces):
+                    body += self.body_force[i]
+                self.force[i] = body
+                self.torque[i] = ti.Vector([0.0, 0.0, 0.0])
+                if ti.static(self.features.energy):
+                    self.energy_acc[E_BODY] += body.dot(v) * dt
+            else:
+                # a clump member: its clump moves it and carries gravity
+                self.force[i] = ti.Vector([0.0, 0.0, 0.0])
+                self.torque[i] = ti.Vector([0.0, 0.0, 0.0])
+        if ti.static(self.features.clumps):
+            self._clump_kick_drift(dt)
+
+    @ti.func
+    def _is_free(self, i):
+        """True for a ball that is not a clump member (always, in scenes without clumps)."""
+        free = True
+        if ti.static(self.features.clumps):
+            free = self.ball_clump[i] < 0
+        return free
 
     @ti.func
     def _move_walls(self, dt):
@@ -53,21 +69,26 @@ class IntegratorKernels:
     def _final_kick(self, dt, alpha):
         ti.loop_config(serialize=self.serial)
         for i in range(self.n_balls):
-            v = self.vel[i]
-            F = self.force[i]
-            T = self.torque[i]
-            if ti.static(self.features.local_damping):
-                # PFC local damping: a force −α|F| sign(v) per component, same for moments
-                Fd = -alpha * ti.abs(F) * ti.math.sign(v)
-                F += Fd
-                T += -alpha * ti.abs(T) * ti.math.sign(self.omega[i])
-                self.force[i] = F
-                self.torque[i] = T
-                if ti.static(self.features.energy):
-                    self.energy_acc[E_LOCAL] += -(Fd.dot(v)) * dt
-            self.vel[i] = v + 0.5 * dt * F * self.inv_mass[i]
-            self.omega[i] += 0.5 * dt * T * self.inv_inertia[i]
+            if self._is_free(i):
+                v = self.vel[i]
+                F = self.force[i]
+                T = self.torque[i]
+                if ti.static(self.features.local_damping):
+                    # PFC local damping: a force −α|F| sign(v) per component, same for moments
+                    w = self.omega[i]
+                    Fd = -alpha * ti.abs(F) * ti.math.sign(v)
+                    Td = -alpha * ti.abs(T) * ti.math.sign(w)
+                    F += Fd
+                    T += Td
+                    self.force[i] = F
+                    self.torque[i] = T
+                    if ti.static(self.features.energy):
+                        self.energy_acc[E_LOCAL] += -(Fd.dot(v) + Td.dot(w)) * dt
+                self.vel[i] = v + 0.5 * dt * F * self.inv_mass[i]
+                self.omega[i] += 0.5 * dt * T * self.inv_inertia[i]
             ti.atomic_max(self.max_disp2[None], (self.pos[i] - self.ref_pos[i]).norm_sqr())
+        if ti.static(self.features.clumps):
+            self._clump_final_kick(dt, alpha)
 
     @ti.func
     def _needs_rebuild(self, skin):
@@ -97,11 +118,17 @@ class IntegratorKernels:
         g = self.gravity[None]
         ti.loop_config(serialize=self.serial)
         for i in range(self.n_balls):
-            body = self.mass[i] * g
-            if ti.static(self.features.body_forces):
-                body += self.body_force[i]
+            body = ti.Vector([0.0, 0.0, 0.0])
+            if self._is_free(i):
+                body = self.mass[i] * g
+                if ti.static(self.features.body_forces):
+                    body += self.body_force[i]
             self.force[i] = body
             self.torque[i] = ti.Vector([0.0, 0.0, 0.0])
+        if ti.static(self.features.clumps):
+            self._clump_prime_start()
         self._move_walls(0.0)
         self._pair_forces(0.0)
         self._wall_forces(0.0)
+        if ti.static(self.features.clumps):
+            self._clump_prime_end()

@@ -118,9 +118,13 @@ def porosity(region: Region, position: np.ndarray, radius: np.ndarray, samples: 
     return 1.0 - covered.mean()
 
 
-def coordination_number(region: Region, position: np.ndarray, contacts: dict) -> float:
-    """Mean number of contacts (-) of balls whose centre is in ``region``."""
+def coordination_number(region: Region, position: np.ndarray, contacts: dict,
+                        particle: np.ndarray | None = None) -> float:
+    """Mean number of contacts (-) of particles whose centre is in ``region``;
+    ``particle`` (bool per position) marks which positions are particles (default all)."""
     inside = region.contains(position)
+    if particle is not None:
+        inside &= particle
     nb = int(inside.sum())
     if nb == 0:
         return 0.0

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .clumps import ClumpSet
 from .materials import MaterialTable
 
 
@@ -26,6 +27,7 @@ class Features:
     energy: bool
     local_damping: bool
     body_forces: bool = False
+    clumps: bool = False
 
 
 @dataclass
@@ -74,7 +76,11 @@ class Walls:
 
 @dataclass
 class Model:
-    """Balls (SI: m, kg, kg·m²), walls, the material-pair table and the features."""
+    """Balls (SI: m, kg, kg·m²), clumps, walls, the material-pair table and the features.
+
+    Members of clumps are balls too (the last ones, contiguous per clump); their ``mass``
+    is the clump's effective mass at the member, 1/(1/M + d²/I_min), which sets contact
+    damping and the critical step; the clump itself carries the true mass and inertia."""
     radius: np.ndarray
     mass: np.ndarray
     inertia: np.ndarray
@@ -86,6 +92,16 @@ class Model:
     walls: Walls
     features: Features
     body_force: np.ndarray | None = None   # (N,3) N, constant external force per ball
+    clumps: ClumpSet = field(default_factory=ClumpSet)
+
+    @property
+    def n_clumps(self) -> int:
+        return self.clumps.count
+
+    @property
+    def clump_templates(self) -> list:
+        """Clump templates (with ``vertices`` and ``faces`` of the true shape, body frame)."""
+        return self.clumps.templates
 
     @property
     def n_balls(self) -> int:

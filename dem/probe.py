@@ -2,6 +2,7 @@
 import taichi as ti
 
 from .contact.springs import spring
+from .rigid import world_angular_velocity
 from .forces import S_MAX_OVERLAP, S_MAX_FN, S_MAX_RATIO, S_STRAIN
 
 # rotational inertia factor of a solid sphere's tangential mode: 1 + m r² / I
@@ -13,12 +14,18 @@ class ProbeKernels:
 
     @ti.kernel
     def kinetic_energy(self) -> float:
-        """Translational plus rotational kinetic energy (J)."""
+        """Translational plus rotational kinetic energy (J) of free balls and clumps."""
         e = 0.0
         ti.loop_config(serialize=self.serial)
         for i in range(self.n_balls):
-            e += 0.5 * self.mass[i] * self.vel[i].norm_sqr()
-            e += 0.5 * self.omega[i].norm_sqr() / self.inv_inertia[i]
+            if self._is_free(i):
+                e += 0.5 * self.mass[i] * self.vel[i].norm_sqr()
+                e += 0.5 * self.omega[i].norm_sqr() / self.inv_inertia[i]
+        if ti.static(self.features.clumps):
+            ti.loop_config(serialize=self.serial)
+            for c in range(self.n_clumps):
+                w = world_angular_velocity(self.clump_quat[c], self.clump_L[c], self.clump_inv_inertia[c])
+                e += 0.5 * self.clump_mass[c] * self.clump_vel[c].norm_sqr() + 0.5 * self.clump_L[c].dot(w)
         return e
 
     @ti.kernel

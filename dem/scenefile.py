@@ -81,19 +81,26 @@ BALL = {
     "angular_velocity": Key("vec3", [0.0, 0.0, 0.0], "rad/s", "initial angular velocity"),
     "force": Key("vec3", [0.0, 0.0, 0.0], "N", "constant body force besides gravity"),
 }
+def _cloud_region(what: str) -> dict:
+    """Keys of the region a cloud of ``what`` (balls, clumps) is drawn in."""
+    return {
+        "shape": Key("str", "box", "-", "region the centres are drawn in", ("box", "cylinder")),
+        "lo": Key("vec3", None, "m", "box: lower corner"),
+        "hi": Key("vec3", None, "m", "box: upper corner"),
+        "center": Key("vec3", None, "m", "cylinder: centre of the base"),
+        "axis": Key("vec3", [0.0, 0.0, 1.0], "-", "cylinder: axis direction"),
+        "radius": Key("float", None, "m", f"cylinder: radius ({what} stay inside it)"),
+        "length": Key("float", None, "m", "cylinder: length along the axis"),
+        "velocity": Key("vec3", [0.0, 0.0, 0.0], "m/s", f"initial velocity of all {what}"),
+    }
+
+
 CLOUD = {
     "material": Key("str", None, "-", "material name"),
     "count": Key("int", REQUIRED, "-", "number of balls to place without overlap"),
     "radius_min": Key("float", REQUIRED, "m", "smallest radius (uniform distribution)"),
     "radius_max": Key("float", REQUIRED, "m", "largest radius"),
-    "shape": Key("str", "box", "-", "region the centres are drawn in", ("box", "cylinder")),
-    "lo": Key("vec3", None, "m", "box: lower corner"),
-    "hi": Key("vec3", None, "m", "box: upper corner"),
-    "center": Key("vec3", None, "m", "cylinder: centre of the base"),
-    "axis": Key("vec3", [0.0, 0.0, 1.0], "-", "cylinder: axis direction"),
-    "radius": Key("float", None, "m", "cylinder: radius (balls stay inside it)"),
-    "length": Key("float", None, "m", "cylinder: length along the axis"),
-    "velocity": Key("vec3", [0.0, 0.0, 0.0], "m/s", "initial velocity of every ball"),
+    **_cloud_region("balls"),
     "seed": Key("int", 0, "-", "random seed"),
 }
 WALL = {
@@ -129,8 +136,28 @@ HISTORY = {
 OUTPUT = {
     "checkpoint": Key("bool", True, "-", "write checkpoint.npz (full state) at the end"),
 }
+CLUMP = {
+    "template": Key("str", REQUIRED, "-", "clump template file (.npz from `mastic shape fill`; relative to the scene file)"),
+    "material": Key("str", None, "-", "material name (its density gives the mass of the true shape)"),
+    "position": Key("vec3", REQUIRED, "m", "centroid position"),
+    "orientation": Key("quat", "random", "-", 'unit quaternion [w, x, y, z] (body → world) or "random"'),
+    "scale": Key("float", 1.0, "-", "factor on the template's lengths (> 0)"),
+    "velocity": Key("vec3", [0.0, 0.0, 0.0], "m/s", "initial velocity of the centroid"),
+    "angular_velocity": Key("vec3", [0.0, 0.0, 0.0], "rad/s", "initial angular velocity (world frame)"),
+    "seed": Key("int", 0, "-", "random seed of a random orientation"),
+}
+CLUMP_CLOUD = {
+    "templates": Key("list[str]", REQUIRED, "-", "template files (.npz); each clump picks one at random"),
+    "material": Key("str", None, "-", "material name"),
+    "count": Key("int", REQUIRED, "-", "number of clumps placed without overlap, randomly oriented"),
+    "scale_min": Key("float", 1.0, "-", "smallest factor on the template's lengths (uniform distribution)"),
+    "scale_max": Key("float", 1.0, "-", "largest factor on the template's lengths"),
+    **_cloud_region("clumps"),
+    "seed": Key("int", 0, "-", "random seed (placement, templates, sizes, orientations)"),
+}
 SECTIONS = {"simulation": (SIM, False), "materials": (MATERIAL, True), "pairs": (PAIR, True),
-            "balls": (BALL, True), "ball_clouds": (CLOUD, True), "walls": (WALL, True),
+            "balls": (BALL, True), "ball_clouds": (CLOUD, True), "clumps": (CLUMP, True),
+            "clump_clouds": (CLUMP_CLOUD, True), "walls": (WALL, True),
             "measurements": (MEASURE, True), "history": (HISTORY, False), "output": (OUTPUT, False)}
 
 
@@ -169,6 +196,14 @@ def _coerce(k: Key, value, where: str):
         if (not isinstance(value, list) or len(value) != 3
                 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)):
             fail(f"must be a list of 3 finite numbers ({k.unit})")
+        return [float(v) for v in value]
+    if k.kind == "quat":
+        if value == "random":
+            return value
+        if (not isinstance(value, list) or len(value) != 4
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)
+                or not any(v != 0 for v in value)):
+            fail('must be "random" or a non-zero quaternion [w, x, y, z]')
         return [float(v) for v in value]
     if k.kind == "list[str]":
         if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
@@ -253,6 +288,45 @@ class Scene:
     checkpoint: bool = True
 
 
+def _template_path(name: str, base_dir: str, key: str) -> str:
+    path = name if os.path.isabs(name) else os.path.join(base_dir, name)
+    if not os.path.isfile(path):
+        raise ConfigError(key, name, "clump template file not found (make one with `mastic shape fill`)")
+    return path
+
+
+def _add_clumps(b: SceneBuilder, config: dict, base_dir: str) -> None:
+    """[[clumps]] and [[clump_clouds]]: explicit clumps, then random non-overlapping clouds."""
+    from .clumps import as_template
+    for i, c in enumerate(config["clumps"]):
+        where = f"clumps[{i}]"
+        path = _template_path(c["template"], base_dir, f"{where}.template")
+        b.add_clump(path, c["position"], c["orientation"], c["velocity"], c["angular_velocity"], c["material"],
+                    c["scale"], seed=c["seed"], where=where)
+    for i, c in enumerate(config["clump_clouds"]):
+        from .generate import cloud
+        where = f"clump_clouds[{i}]"
+        if not c["templates"]:
+            raise ConfigError(f"{where}.templates", [], "list at least one template file")
+        paths = [_template_path(t, base_dir, f"{where}.templates") for t in c["templates"]]
+        if not (c["scale_min"] > 0 and c["scale_max"] >= c["scale_min"]):
+            raise ConfigError(f"{where}.scale_max", c["scale_max"], "need 0 < scale_min ≤ scale_max")
+        if c["count"] < 1:
+            raise ConfigError(f"{where}.count", c["count"], "must be ≥ 1")
+        rng = np.random.default_rng(c["seed"])
+        pick = rng.integers(len(paths), size=c["count"])
+        scale = rng.uniform(c["scale_min"], c["scale_max"], c["count"])
+        reach = np.array([as_template(p, f"{where}.templates").bounding_radius for p in paths])
+        radii = reach[pick] * scale
+        order = np.argsort(-radii, kind="stable")
+        spec = dict(c, radius_min=float(radii.min()), radius_max=float(radii.max()))
+        avoid = [np.concatenate(a) for a in zip(b.ball_spheres(), b.clump_spheres())]
+        _, centres = cloud(spec, where, avoid=tuple(avoid), radii=radii[order])
+        for k, p in zip(order, centres):
+            b.add_clump(paths[pick[k]], p, "random", c["velocity"], material=c["material"],
+                        scale=float(scale[k]), seed=int(rng.integers(2**31)), where=where)
+
+
 def build(config: dict, base_dir: str = ".") -> Scene:
     """Turn a resolved config into a ``Scene`` (Model, Settings, regions, recorders)."""
     b = SceneBuilder()
@@ -274,6 +348,7 @@ def build(config: dict, base_dir: str = ".") -> Scene:
         radius, pos = cloud(c, f"ball_clouds[{i}]", avoid=b.ball_spheres())
         vel = np.tile(c["velocity"], (len(radius), 1))
         b.add_balls(radius, pos, vel, material=c["material"])
+    _add_clumps(b, config, base_dir)
     for i, w in enumerate(config["walls"]):
         where = f"walls[{i}]"
         t = w["type"]

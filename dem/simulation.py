@@ -221,6 +221,13 @@ class Simulation:
             b = self.engine.ball_arrays()
             self._fail(f"ball {bad} has a non-finite state (position {b['position'][bad].tolist()}, "
                        f"velocity {b['velocity'][bad].tolist()})", worst_contact=True)
+        if self.model.n_clumps:
+            c = e.clump_arrays()
+            ok = np.isfinite(np.concatenate([c["position"], c["velocity"], c["angular_momentum"]], axis=1)).all(axis=1)
+            if not ok.all():
+                k = int(np.flatnonzero(~ok)[0])
+                self._fail(f"clump {k} has a non-finite state (position {c['position'][k].tolist()}, "
+                           f"velocity {c['velocity'][k].tolist()})", worst_contact=True)
         st = self.engine.contact_stats()
         if st["max_overlap_ratio"] > 0.5:
             self._fail(f"overlap reached {st['max_overlap_ratio']:.2f} of a ball radius", worst_contact=True)
@@ -254,6 +261,14 @@ class Simulation:
         f = {"position": self.engine.pos, "velocity": self.engine.vel, "angular_velocity": self.engine.omega,
              "force": self.engine.force}[what]
         return np.array(f[self.engine.slot(i)], float)
+
+    def clump_vector(self, k: int, what: str) -> np.ndarray:
+        """Centroid position (m), velocity (m/s), angular velocity (rad/s) or orientation
+        (w, x, y, z) of clump ``k``."""
+        e = self.engine
+        f = {"position": e.clump_pos, "velocity": e.clump_vel, "angular_velocity": e.clump_omega,
+             "orientation": e.clump_quat}[what]
+        return np.array(f[k], float)
 
     def wall_vector(self, g: int, what: str) -> np.ndarray:
         e, w = self.engine, self.model.walls
@@ -326,13 +341,31 @@ class Simulation:
                 "max_overlap": st["max_overlap"]}
 
     def measure(self, region: str | Region, samples: int = 400_000) -> dict:
-        """Porosity (-), coordination number (-) and Love–Weber stress (Pa, tension +) in a region."""
+        """Porosity (-), coordination number (-) and Love–Weber stress (Pa, tension +) in a region.
+
+        Porosity counts the space outside all balls (clump members included); the
+        coordination number and the stress treat each clump as one particle."""
         reg = self.regions[region] if isinstance(region, str) else region
         b = self.engine.ball_arrays()
         c = self.engine.contacts()
+        body_pos, c = b["position"], dict(c)
+        if self.model.n_clumps:
+            # particles are free balls and whole clumps: a contact joins two particles, a
+            # clump's branch vectors start at its centroid, and several member contacts
+            # between the same two particles count once for the coordination number
+            n = self.model.n_balls
+            owner = self.model.clumps.ball_clump
+            body = np.where(owner >= 0, n + owner, np.arange(n))
+            body_pos = np.concatenate([b["position"], self.engine.clump_arrays()["position"]])
+            c["i"] = body[c["i"]]
+            c["j"] = np.where(c["j"] >= 0, body[np.maximum(c["j"], 0)], c["j"])
+            free_or_clump = np.concatenate([owner < 0, np.ones(self.model.n_clumps, bool)])
+            pairs = np.unique(np.stack([c["i"], c["j"]], axis=1), axis=0) if len(c["i"]) else np.zeros((0, 2), int)
+            cn = coordination_number(reg, body_pos, {"i": pairs[:, 0], "j": pairs[:, 1]}, free_or_clump)
+        else:
+            cn = coordination_number(reg, body_pos, c)
         return {"porosity": porosity(reg, b["position"], b["radius"], samples),
-                "coordination_number": coordination_number(reg, b["position"], c),
-                "stress": stress(reg, b["position"], c)}
+                "coordination_number": cn, "stress": stress(reg, body_pos, c)}
 
     # ---- checkpoints -------------------------------------------------------------------
     def fingerprint(self) -> str:

@@ -24,7 +24,9 @@ class Capacities:
 
 # fields saved in a snapshot: name -> (is per-pair table, count attribute)
 _BALL_FIELDS = ["pos", "vel", "omega", "force", "torque", "ref_pos"]
-_BALL_STATIC = ["radius", "mass", "inv_mass", "inv_inertia", "material", "ball_id", "slot_of", "body_force"]
+_BALL_STATIC = ["radius", "mass", "inv_mass", "inv_inertia", "material", "ball_id", "slot_of", "body_force",
+                "ball_clump", "member_offset"]
+_CLUMP_FIELDS = ["clump_pos", "clump_vel", "clump_quat", "clump_L", "clump_omega", "clump_force", "clump_torque"]
 _PAIR_FIELDS = ["nbr", "pair_xi", "pair_mr", "pair_force", "tpairs"]
 _WALL_ENTRY_FIELDS = ["went_wall", "went_xi", "went_mr", "went_force", "went_branch"]
 _SMALL_FIELDS = ["plane_point", "plane_velocity", "cyl_point", "cyl_velocity", "cyl_spin", "cyl_angle",
@@ -61,6 +63,24 @@ def allocate(e, model, caps: Capacities, real) -> None:
     e.omega_pred = ti.Vector.field(3, real, nv)
     # constant external body force per ball (N), only in scenes that use one
     e.body_force = ti.Vector.field(3, real, n if model.features.body_forces else 1)
+    # rigid clumps: members are balls; each clump integrates its centroid and orientation.
+    # Per ball: its clump (−1 free) and centre in the clump's principal frame (m)
+    clumps = model.features.clumps
+    nc = max(model.n_clumps, 1) if clumps else 1
+    e.n_clumps = model.n_clumps if clumps else 0
+    e.ball_clump = ti.field(ti.i32, n if clumps else 1)
+    e.member_offset = ti.Vector.field(3, real, n if clumps else 1)
+    e.clump_pos = ti.Vector.field(3, real, nc)        # centroid (m)
+    e.clump_vel = ti.Vector.field(3, real, nc)        # m/s
+    e.clump_quat = ti.Vector.field(4, real, nc)       # body → world, (w, x, y, z)
+    e.clump_L = ti.Vector.field(3, real, nc)          # world angular momentum (kg·m²/s)
+    e.clump_omega = ti.Vector.field(3, real, nc)      # world angular velocity (rad/s)
+    e.clump_force = ti.Vector.field(3, real, nc)      # N
+    e.clump_torque = ti.Vector.field(3, real, nc)     # about the centroid (N·m)
+    e.clump_mass = ti.field(real, nc)
+    e.clump_inv_mass = ti.field(real, nc)
+    e.clump_inv_inertia = ti.Vector.field(3, real, nc)   # principal, body frame (1/(kg·m²))
+    e.clump_first = ti.field(ti.i32, nc + 1)          # member scene balls first[c] … first[c+1]−1
     # material-pair table
     nm = len(model.materials.materials)
     ncol = model.materials.array().shape[2]
@@ -182,6 +202,19 @@ def upload(e, model, gravity) -> None:
         if model.features.body_forces:
             _load(e.body_force, model.body_force)
         _load(e.slot_of, np.arange(model.n_balls))
+    if model.features.clumps and model.n_clumps:
+        cs = model.clumps
+        _load(e.ball_clump, cs.ball_clump)
+        _load(e.member_offset, cs.member_offset)
+        _load(e.clump_pos, cs.position)
+        _load(e.clump_vel, cs.velocity)
+        _load(e.clump_quat, cs.orientation)
+        _load(e.clump_L, cs.angular_momentum())
+        _load(e.clump_omega, cs.angular_velocity)
+        _load(e.clump_mass, cs.mass)
+        _load(e.clump_inv_mass, 1.0 / cs.mass)
+        _load(e.clump_inv_inertia, 1.0 / cs.moments)
+        _load(e.clump_first, cs.first)
     _load(e.laws, model.materials.array())
     e.gravity[None] = [float(g) for g in gravity]
     w = model.walls
@@ -216,7 +249,7 @@ def upload(e, model, gravity) -> None:
 
 def snapshot(e) -> dict[str, np.ndarray]:
     """Complete dynamic state as numpy arrays (pair tables cut to the used length)."""
-    out = {name: getattr(e, name).to_numpy() for name in _BALL_FIELDS + _BALL_STATIC + _SMALL_FIELDS}
+    out = {name: getattr(e, name).to_numpy() for name in _BALL_FIELDS + _BALL_STATIC + _SMALL_FIELDS + _CLUMP_FIELDS}
     for count, rows, names in (("n_pairs", "row_start", _PAIR_FIELDS),
                                ("n_wall_entries", "wrow_start", _WALL_ENTRY_FIELDS)):
         k = int(getattr(e, count)[None])
@@ -232,8 +265,9 @@ def snapshot(e) -> dict[str, np.ndarray]:
 
 def restore(e, snap: dict[str, np.ndarray]) -> None:
     """Load a ``snapshot`` (possibly into an engine with larger tables)."""
-    for name in _BALL_FIELDS + _BALL_STATIC + _SMALL_FIELDS:
-        _load(getattr(e, name), snap[name])
+    for name in _BALL_FIELDS + _BALL_STATIC + _SMALL_FIELDS + _CLUMP_FIELDS:
+        if name in snap:     # checkpoints written before clumps existed lack the clump fields
+            _load(getattr(e, name), snap[name])
     for count, rows, names in (("n_pairs", "row_start", _PAIR_FIELDS),
                                ("n_wall_entries", "wrow_start", _WALL_ENTRY_FIELDS)):
         getattr(e, count)[None] = int(snap[count])

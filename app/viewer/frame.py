@@ -318,8 +318,9 @@ def clump_instances(info: SceneInfo, snap: Snapshot, opt: DisplayOptions, ball_r
     out = []
     for t in range(len(info.clump_templates)):
         sel = np.flatnonzero((cs.template == t) & vis)
+        scale = np.ones(len(sel), np.float32) if cs.scale is None else cs.scale[sel].astype(np.float32)
         out.append(Instances(cs.position[sel].astype(np.float32), cs.orientation[sel].astype(np.float32),
-                             np.ones(len(sel), np.float32), rgb[sel], sel))
+                             scale, rgb[sel], sel))
     return out
 
 

@@ -12,7 +12,8 @@ clumps' and 'Mastic contact laws' work). The viewer expects:
   (F,3) of the true shape in the clump's body frame (``shapes.ClumpTemplate`` has them);
 * ``sim.engine.clump_arrays()`` → dict with ``template`` (M,) int, ``position`` (M,3) m,
   ``orientation`` (M,4) quaternion wxyz, and optionally ``velocity`` (M,3) m/s,
-  ``material`` (M,) int and ``ball_clump`` (N,) int (clump of each ball, −1 for free balls);
+  ``material`` (M,) int, ``scale`` (M,) (factor on the template's lengths) and
+  ``ball_clump`` (N,) int (clump of each ball, −1 for free balls);
 * ``sim.engine.bond_arrays()`` → dict with ``i``, ``j`` (B,) ball indices and ``state``
   (B,) int: 0 intact, 1 broken in tension, 2 broken in shear.
 
@@ -81,6 +82,7 @@ class ClumpState:
     velocity: np.ndarray | None = None
     material: np.ndarray | None = None
     ball_clump: np.ndarray | None = None
+    scale: np.ndarray | None = None      # (M,) factor on the template's lengths
 
 
 @dataclass
@@ -324,7 +326,7 @@ def scene_info(sim, title: str = "", curves: dict | None = None, total_steps: in
     extras = extras if extras is not None else read_extras(sim)
     for t in extras.get("clump_templates") or []:
         templates.append(ClumpTemplateInfo(np.asarray(t.vertices, float), np.asarray(t.faces, np.uint32),
-                                           str(getattr(t, "source", "")) or ""))
+                                           str(getattr(t, "source", "") or getattr(t, "name", "") or "")))
     cols = list(sim.history.columns)
     return SceneInfo(n_balls=m.n_balls, radius=np.asarray(m.radius, float).copy(),
                      material=np.asarray(m.material, int).copy(),
@@ -350,7 +352,8 @@ def read_extras(sim) -> dict:
                                    orientation=np.asarray(d["orientation"], float).copy(),
                                    velocity=None if d.get("velocity") is None else np.asarray(d["velocity"], float).copy(),
                                    material=None if d.get("material") is None else np.asarray(d["material"], int).copy(),
-                                   ball_clump=None if d.get("ball_clump") is None else np.asarray(d["ball_clump"], int).copy())
+                                   ball_clump=None if d.get("ball_clump") is None else np.asarray(d["ball_clump"], int).copy(),
+                                   scale=None if d.get("scale") is None else np.asarray(d["scale"], float).copy())
     fn = getattr(sim.engine, "bond_arrays", None)
     if callable(fn):
         d = fn()

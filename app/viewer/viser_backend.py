@@ -360,11 +360,13 @@ class ViserViewer(Viewer):
                 tpl = info.clump_templates[t]
                 self._handles[name] = scene.add_batched_meshes_simple(
                     name, tpl.vertices, tpl.faces, batched_wxyzs=inst.wxyz, batched_positions=inst.positions,
-                    batched_colors=inst.colors, lod="off", flat_shading=True, cast_shadow=False, receive_shadow=False)
+                    batched_scales=inst.scales, batched_colors=inst.colors, lod="off", flat_shading=True,
+                    cast_shadow=False, receive_shadow=False)
                 self._clump_counts[t] = len(inst)
             else:
                 h.batched_positions = inst.positions
                 h.batched_wxyzs = inst.wxyz
+                h.batched_scales = inst.scales
                 h.batched_colors = inst.colors
 
     def _draw_chains(self, scene, frame: Frame) -> None:

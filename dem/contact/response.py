@@ -38,7 +38,9 @@ def respond(law, n, delta, r_eff, m_eff, v_rel, v_damp, w_rel, xi, mr, dt,
     vdn = v_damp.dot(n)
     gn = eta * ti.sqrt(m_eff * sn)
     fn = ti.max(fe + gn * vdn, 0.0)         # no tension across a frictional contact
-    e_damp = (fn - fe) * vn * dt            # dashpot work (J), ≥ 0 up to the cut-off
+    # dashpot work (J), ≥ 0 up to the cut-off: the force acts through the kicks around the
+    # end of the step, so its work is taken with the end-of-step velocity it was made from
+    e_damp = (fn - fe) * vdn * dt
     e_fric = 0.0
     force = -fn * n
     moment = ti.Vector([0.0, 0.0, 0.0])
@@ -50,7 +52,7 @@ def respond(law, n, delta, r_eff, m_eff, v_rel, v_damp, w_rel, xi, mr, dt,
         gt = law[COL_ETA_T] * ti.sqrt(m_eff * st)
         ft = -st * xi - gt * vdt
         if ft.norm() <= limit:
-            e_damp += gt * vdt.dot(vt) * dt
+            e_damp += gt * vdt.dot(vdt) * dt
         else:
             # sliding: elastic force of the trial spring scaled to the Coulomb limit,
             # the dashpot is inactive and the spring keeps only the limited part
@@ -61,7 +63,12 @@ def respond(law, n, delta, r_eff, m_eff, v_rel, v_damp, w_rel, xi, mr, dt,
             if fsn > 0.0:
                 ft = fs * (limit / fsn)
                 new_xi = xi * (limit / fsn)
-            e_fric = limit * (xi - new_xi).norm()
+            # the slider dissipates what the return to the limit releases from the trial
+            # spring; this stays exact when the limit itself drops (a contact unloading
+            # while sheared), where limit × slip would miss most of it. It is first-order
+            # in dt against the kicks' work in short slips (~3 % of the slip work in a
+            # bouncing clump at 0.2 of the critical step, ~1 % at 0.05)
+            e_fric = 0.5 * st * (xi.norm_sqr() - new_xi.norm_sqr())
             xi = new_xi
         force += ft
         if ti.static(ROLLING):
@@ -73,7 +80,7 @@ def respond(law, n, delta, r_eff, m_eff, v_rel, v_damp, w_rel, xi, mr, dt,
             if mrn > mlim:
                 scaled = mr * (mlim / mrn)
                 if kr > 0.0:
-                    e_fric += mlim * (mrn - mlim) / kr
+                    e_fric += 0.5 * (mrn * mrn - mlim * mlim) / kr
                 mr = scaled
             moment = mr
     return force, moment, fn, xi, mr, e_damp, e_fric
