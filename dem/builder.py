@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 
+from .bondlaws import BondRule, KIND_BURGERS, KIND_CONTACT, KIND_PARALLEL, install as install_bonds, make_law
 from .errors import ConfigError
 from .materials import Material, build_table, MODEL_LINEAR, MODEL_HERTZ
 from .model import Features, Model, Walls
@@ -61,6 +62,7 @@ class SceneBuilder:
         self._balls: list[tuple] = []   # (radius, pos, vel, omega, material name, where)
         self._walls: list[dict] = []
         self._forces: dict[int, np.ndarray] = {}
+        self._bond_rules: list[BondRule] = []
 
     # ---- materials -------------------------------------------------------------------
     def add_material(self, material: Material | None = None, **params) -> Material:
@@ -160,6 +162,40 @@ class SceneBuilder:
         return self._wall("mesh", name, material, w, triangles=tris,
                           velocity=_vec3(velocity, f"{w}.velocity", "m/s"))
 
+    # ---- bonds -----------------------------------------------------------------------
+    def add_bonds(self, kind: str, gap: float | None = None, materials=None, region=None, pairs=None,
+                  where: str | None = None, **params) -> int:
+        """Install bonds of ``kind`` ("contact", "parallel" or "burgers") when the scene is
+        finalized: between all balls whose surface gap is at most ``gap`` (m; overlapping
+        balls included), optionally only between the two ``materials`` (names) and where the
+        bond centre lies in ``region`` (a ``Region``); or between the explicit ``pairs`` of
+        ball indices. A pair gets one bond at most: the first rule reaching it wins.
+        ``params`` are the law's keys (``dem.bondlaws.BondLaw``, SI units). Returns the rule's
+        index (its bond group)."""
+        w = where or f"bonds[{len(self._bond_rules)}]"
+        law = make_law(kind, w, **params)
+        if pairs is None:
+            if gap is None:
+                raise ConfigError(f"{w}.gap", None, "give gap (m) or explicit pairs")
+            try:
+                gap = float(gap)
+            except (TypeError, ValueError):
+                raise ConfigError(f"{w}.gap", gap, "must be a number ≥ 0 (m)") from None
+            if not (gap >= 0 and math.isfinite(gap)):
+                raise ConfigError(f"{w}.gap", gap, "must be a finite number ≥ 0 (m)")
+        else:
+            try:
+                pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+            except (TypeError, ValueError):
+                raise ConfigError(f"{w}.pairs", pairs, "must be a list of [i, j] ball index pairs") from None
+        if materials is not None:
+            if isinstance(materials, str) or len(materials) != 2:
+                raise ConfigError(f"{w}.materials", materials, "must be two material names")
+            materials = (str(materials[0]), str(materials[1]))
+        self._bond_rules.append(BondRule(law=law, where=w, gap=gap, materials=materials, region=region,
+                                         pairs=pairs))
+        return len(self._bond_rules) - 1
+
     # ---- finalize --------------------------------------------------------------------
     def finalize(self, energy: bool = True, local_damping: float = 0.0) -> Model:
         """Validate references and build the ``Model`` (material table and feature flags)."""
@@ -240,8 +276,16 @@ class SceneBuilder:
         for i, f in self._forces.items():
             body[i] = f
         feats = dataclasses.replace(feats, body_forces=bool(self._forces))
+        bonds = None
+        if self._bond_rules:
+            bonds = install_bonds(self._bond_rules, pos, radius, bmat, lambda nm, key: mat(nm, key),
+                                  lambda a, b: table.laws[a][b])
+            kinds = set(int(k) for k in bonds.kind)
+            feats = dataclasses.replace(feats, bonds=bonds.count > 0, contact_bonds=KIND_CONTACT in kinds,
+                                        parallel_bonds=KIND_PARALLEL in kinds, burgers=KIND_BURGERS in kinds)
         return Model(radius=radius, mass=mass, inertia=inertia, material=bmat, position=pos, velocity=vel,
-                     angular_velocity=omg, materials=table, walls=walls, features=feats, body_force=body)
+                     angular_velocity=omg, materials=table, walls=walls, features=feats, body_force=body,
+                     bonds=bonds)
 
 
 def load_triangles(mesh, key: str) -> np.ndarray:

@@ -11,6 +11,7 @@ import numpy as np
 import taichi as ti
 
 from . import state as state_mod
+from .bonds import BondKernels
 from .broadphase import BroadphaseKernels
 from .errors import CapacityError
 from .forces import ForceKernels, S_BALL_CONTACTS, S_WALL_CONTACTS, S_MAX_OVERLAP, S_MAX_FN, S_MAX_RATIO, S_STRAIN
@@ -76,7 +77,7 @@ def _grid_shape(model: Model, skin: float):
 
 
 @ti.data_oriented
-class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ProbeKernels):
+class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ProbeKernels, BondKernels):
     """Fields and kernels of one scene. ``skin`` (m) is the Verlet-list margin."""
 
     def __init__(self, model: Model, real, gravity, skin: float, caps: state_mod.Capacities | None = None,
@@ -120,6 +121,8 @@ class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ProbeKernels):
         if self.n_walls:
             self._count_wall_entries(skin)
             self._fill_wall_entries(skin, went)
+        if self.features.bonds:
+            self._link_pairs()
         self.rebuilds += 1
 
     # ---- readings ----------------------------------------------------------------------
@@ -167,7 +170,27 @@ class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ProbeKernels):
                    "force": np.concatenate([force, wf[act]]),
                    "point": np.concatenate([point, pos[wi[act]] + wb[act]]),
                    "normal": np.concatenate([n, wb[act] / np.maximum(bl, 1e-300)[:, None]])}
+        if self.features.bonds:
+            out = self._with_bonds(out, on)
         return out
+
+    def _with_bonds(self, out: dict, on: np.ndarray) -> dict:
+        """Contacts plus the intact bonds (their force on ball i at the bond centre); pairs
+        replaced by an intact contact bond or Burgers link are listed once, as the bond."""
+        if self.features.bond_links:
+            link = self.pair_link.to_numpy()[: int(self.n_pairs[None])][on]
+            status = self.bond_status.to_numpy()
+            keep = np.ones(len(out["i"]), bool)   # ball–ball entries first, then walls
+            keep[: len(link)] = ~((link >= 0) & (status[np.maximum(link, 0)] == 0))
+            out = {k: v[keep] for k, v in out.items()}
+        bd = self.bond_arrays()
+        sel = bd["state"] == 0
+        pi, pj = bd["i"][sel], bd["j"][sel]
+        pos = self.ball_arrays()["position"]
+        d = pos[pj] - pos[pi]
+        nrm = d / np.maximum(np.linalg.norm(d, axis=1), 1e-300)[:, None]
+        add = {"i": pi, "j": pj, "force": bd["force"][sel], "point": bd["position"][sel], "normal": nrm}
+        return {k: np.concatenate([out[k], add[k].astype(out[k].dtype)]) for k in out}
 
     def ball_arrays(self) -> dict[str, np.ndarray]:
         """Positions (m), velocities (m/s), angular velocities (rad/s), radii (m), masses (kg)."""
@@ -186,6 +209,8 @@ class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ProbeKernels):
 
     def restore(self, snap) -> None:
         state_mod.restore(self, snap)
+        if self.features.bonds:
+            self._link_pairs()
 
 
 def grown(caps: state_mod.Capacities, err: CapacityError) -> state_mod.Capacities:

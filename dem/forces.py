@@ -42,6 +42,9 @@ class ForceKernels:
                 dist = dvec.norm()
                 rj = self.radius[j]
                 delta = ri + rj - dist
+                if ti.static(self.features.bond_links):
+                    if self._link_active(k):
+                        delta = -1.0   # an intact contact bond or Burgers link acts instead
                 if delta > 0.0 and dist > 0.0:
                     n = dvec / dist
                     arm_i = ri - 0.5 * delta

@@ -4,7 +4,8 @@ Names:
   ball:<i>:position|velocity|angular_velocity|force        (m, m/s, rad/s, N; x, y, z)
   wall:<name|i>:force|moment|position|velocity             (N, N·m, m, m/s; x, y, z)
   contacts:count|ball_count|wall_count|max_normal_force|max_overlap   (-, N, m)
-  energy:kinetic|strain|body|boundary|damping|local_damping|friction|total   (J)
+  energy:kinetic|strain|body|boundary|damping|local_damping|friction|bond_strain|burgers|bond_break|total   (J)
+  bonds:count|intact|broken|broken_tension|broken_shear     (-)
   measure:<region>:porosity|coordination_number|stress      (-, -, Pa; stress as xx yy zz xy yz xz)
   simulation:dt                                             (s)
 Vector recorders give one column per component: ``ball:0:velocity:x``.
@@ -21,7 +22,9 @@ import numpy as np
 from .errors import ConfigError
 
 XYZ = ("x", "y", "z")
-ENERGIES = ("kinetic", "strain", "body", "boundary", "damping", "local_damping", "friction", "total")
+ENERGIES = ("kinetic", "strain", "body", "boundary", "damping", "local_damping", "friction", "bond_strain", "burgers",
+            "bond_break", "total")
+BONDS = ("count", "intact", "broken", "broken_tension", "broken_shear")
 CONTACTS = ("count", "ball_count", "wall_count", "max_normal_force", "max_overlap")
 STRESS = ("xx", "yy", "zz", "xy", "yz", "xz")
 _BALL = ("position", "velocity", "angular_velocity", "force")
@@ -39,8 +42,8 @@ class Recorder:
 def _allowed(kind):
     return {"ball": "ball:<i>:" + "|".join(_BALL), "wall": "wall:<name|i>:" + "|".join(_WALL),
             "energy": "energy:" + "|".join(ENERGIES), "contacts": "contacts:" + "|".join(CONTACTS),
-            "measure": "measure:<region>:" + "|".join(_MEASURE)}.get(
-        kind, "ball:…, wall:…, contacts:…, energy:…, measure:…, simulation:dt")
+            "measure": "measure:<region>:" + "|".join(_MEASURE), "bonds": "bonds:" + "|".join(BONDS)}.get(
+        kind, "ball:…, wall:…, contacts:…, energy:…, bonds:…, measure:…, simulation:dt")
 
 
 def parse(name: str, sim, key: str = "history.record") -> Recorder:
@@ -66,6 +69,9 @@ def parse(name: str, sim, key: str = "history.record") -> Recorder:
     if kind == "contacts" and len(parts) == 2 and parts[1] in CONTACTS:
         what = parts[1]
         return Recorder(name, [name], lambda s: [s.contact_figures()[what]])
+    if kind == "bonds" and len(parts) == 2 and parts[1] in BONDS:
+        what = parts[1]
+        return Recorder(name, [name], lambda s: [s.bond_figures()[what]])
     if kind == "measure" and len(parts) == 3 and parts[2] in _MEASURE:
         region = parts[1]
         if region not in sim.regions:

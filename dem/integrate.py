@@ -87,6 +87,8 @@ class IntegratorKernels:
         self._kick_drift(dt)
         self._move_walls(dt)
         self._pair_forces(dt)
+        if ti.static(self.features.bonds):
+            self._bond_forces(dt)
         self._wall_forces(dt)
         self._final_kick(dt, alpha)
         return self._needs_rebuild(self.skin)
@@ -104,4 +106,6 @@ class IntegratorKernels:
             self.torque[i] = ti.Vector([0.0, 0.0, 0.0])
         self._move_walls(0.0)
         self._pair_forces(0.0)
+        if ti.static(self.features.bonds):
+            self._bond_forces(0.0)
         self._wall_forces(0.0)

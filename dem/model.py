@@ -26,6 +26,16 @@ class Features:
     energy: bool
     local_damping: bool
     body_forces: bool = False
+    # bonds (dem.bonds): any bond, and which kinds the bond pass is compiled with
+    bonds: bool = False
+    contact_bonds: bool = False
+    parallel_bonds: bool = False
+    burgers: bool = False
+
+    @property
+    def bond_links(self) -> bool:
+        """Links that replace the ordinary contact of their pair while intact."""
+        return self.contact_bonds or self.burgers
 
 
 @dataclass
@@ -86,6 +96,7 @@ class Model:
     walls: Walls
     features: Features
     body_force: np.ndarray | None = None   # (N,3) N, constant external force per ball
+    bonds: "Bonds | None" = None           # installed bonds (dem.bondlaws.Bonds)
 
     @property
     def n_balls(self) -> int:

@@ -37,6 +37,9 @@ class ProbeKernels:
                 dvec = self.pos[j] - self.pos[i]
                 dist = dvec.norm()
                 delta = ri + rj - dist
+                if ti.static(self.features.bond_links):
+                    if self._link_active(k):
+                        delta = -1.0   # counted with the bonds
                 if delta > 0.0 and dist > 0.0:
                     fn = -self.pair_force[k].dot(dvec / dist)
                     mr = ti.Vector([0.0, 0.0, 0.0])
@@ -65,7 +68,7 @@ class ProbeKernels:
     @ti.kernel
     def contact_critical_step(self) -> float:
         """Smallest critical step (s) of the current ball–ball and ball–wall contacts:
-        min √(m*/sn) and √(m*/(3.5 st)); 1e300 when nothing touches."""
+        min √(m*/sn) and √(m*/(3.5 st)), and of the intact bonds; 1e300 when nothing touches."""
         self.scratch[0] = 1e300
         ti.loop_config(serialize=self.serial)
         for i in range(self.n_balls):
@@ -86,6 +89,8 @@ class ProbeKernels:
                     law = self.laws[self.material[i], mat]
                     fe, sn, st = spring(law, ri, delta, ti.static(self.features.linear), ti.static(self.features.hertz))
                     ti.atomic_min(self.scratch[0], self._crit(mi, sn, st))
+        if ti.static(self.features.bonds):
+            self._bond_critical()
         return self.scratch[0]
 
     @ti.func

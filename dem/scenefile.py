@@ -126,12 +126,38 @@ HISTORY = {
     "every": Key("int", 1, "-", "steps between history rows"),
     "record": Key("list[str]", [], "-", "recorder names (see below)"),
 }
+BOND = {
+    "kind": Key("str", REQUIRED, "-", "bond law: contact (PFC linearcbond), parallel (linearpbond) or burgers "
+                "(viscoelastic link)", ("contact", "parallel", "burgers")),
+    "gap": Key("float", None, "m", "bond every pair whose surface gap is at most this (overlaps included)"),
+    "materials": Key("pair", None, "-", "only between these two materials (default: any)"),
+    "region": Key("str", None, "-", "only bonds whose centre lies in this [[measurements]] region"),
+    "pairs": Key("list[pair_int]", None, "-", "explicit [i, j] ball index pairs instead of gap"),
+    "normal_strength": Key("float|inf", math.inf, "N", "contact/burgers: tensile force that breaks the bond"),
+    "shear_strength": Key("float|inf", math.inf, "N", "contact/burgers: shear force that breaks the bond"),
+    "radius_multiplier": Key("float", 1.0, "-", "parallel: bond radius λ·min(R1, R2), λ > 0"),
+    "bond_normal_stiffness": Key("float", None, "Pa/m", "parallel: normal stiffness per area k̄n"),
+    "bond_shear_stiffness": Key("float", None, "Pa/m", "parallel: shear stiffness per area k̄s"),
+    "tensile_strength": Key("float|inf", math.inf, "Pa", "parallel: σ̄c, breaks when F̄n/A + |M̄s|R̄/I ≥ σ̄c"),
+    "cohesion": Key("float|inf", math.inf, "Pa", "parallel: τ̄c, breaks when |F̄s|/A + |M̄n|R̄/J ≥ τ̄c"),
+    "normal_kelvin_stiffness": Key("float|inf", None, "N/m", "burgers: Kelvin spring Kk, normal (inf: no Kelvin)"),
+    "normal_kelvin_viscosity": Key("float|inf", None, "N·s/m", "burgers: Kelvin dashpot Ck, normal (inf: none)"),
+    "normal_maxwell_stiffness": Key("float", None, "N/m", "burgers: Maxwell spring Km, normal"),
+    "normal_maxwell_viscosity": Key("float|inf", None, "N·s/m", "burgers: Maxwell dashpot Cm, normal (inf: none)"),
+    "shear_kelvin_stiffness": Key("float|inf", None, "N/m", "burgers: Kelvin spring Kk, shear"),
+    "shear_kelvin_viscosity": Key("float|inf", None, "N·s/m", "burgers: Kelvin dashpot Ck, shear"),
+    "shear_maxwell_stiffness": Key("float", None, "N/m", "burgers: Maxwell spring Km, shear"),
+    "shear_maxwell_viscosity": Key("float|inf", None, "N·s/m", "burgers: Maxwell dashpot Cm, shear"),
+    "friction": Key("float|inf", math.inf, "-", "burgers: shear slider |Fs| ≤ μ·Fn (inf: no slider)"),
+    "tension": Key("bool", True, "-", "burgers: carry tension (false: cut-off at zero force)"),
+}
 OUTPUT = {
     "checkpoint": Key("bool", True, "-", "write checkpoint.npz (full state) at the end"),
 }
 SECTIONS = {"simulation": (SIM, False), "materials": (MATERIAL, True), "pairs": (PAIR, True),
             "balls": (BALL, True), "ball_clouds": (CLOUD, True), "walls": (WALL, True),
-            "measurements": (MEASURE, True), "history": (HISTORY, False), "output": (OUTPUT, False)}
+            "measurements": (MEASURE, True), "bonds": (BOND, True), "history": (HISTORY, False),
+            "output": (OUTPUT, False)}
 
 
 def _coerce(k: Key, value, where: str):
@@ -174,6 +200,11 @@ def _coerce(k: Key, value, where: str):
         if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
             fail("must be a list of strings")
         return list(value)
+    if k.kind == "list[pair_int]":
+        if (not isinstance(value, list) or not all(isinstance(p, list) and len(p) == 2 and all(
+                isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in p) for p in value)):
+            fail("must be a list of [i, j] ball index pairs")
+        return [list(p) for p in value]
     if k.kind == "pair":
         if not isinstance(value, list) or len(value) != 2 or not all(isinstance(v, str) for v in value):
             fail('must be a list of two material names, e.g. ["glass", "steel"]')
@@ -299,15 +330,35 @@ def build(config: dict, base_dir: str = ".") -> Scene:
                         check_every=sim["check_every"], body_forces=sim["body_forces"],
                         parallel={"auto": None, "parallel": True, "serial": False}[sim["threads"]])
     settings.validate()
-    model = b.finalize()
     regions = {}
     for i, m in enumerate(config["measurements"]):
         if m["name"] in regions:
             raise ConfigError(f"measurements[{i}].name", m["name"], "region names must be unique")
         regions[m["name"]] = region_from_config({k: v for k, v in m.items() if v is not None}, f"measurements[{i}]")
+    for i, bd in enumerate(config["bonds"]):
+        _add_bonds(b, bd, f"bonds[{i}]", regions)
+    model = b.finalize()
     return Scene(config=config, model=model, settings=settings, regions=regions,
                  record=config["history"]["record"], every=config["history"]["every"],
                  steps=sim["steps"], duration=sim["duration"], checkpoint=config["output"]["checkpoint"])
+
+
+def _add_bonds(b: SceneBuilder, bd: dict, where: str, regions: dict) -> None:
+    """One [[bonds]] table → ``SceneBuilder.add_bonds`` (keys of the other kinds must be unset)."""
+    from .bondlaws import BondLaw, KINDS
+    rule = ("kind", "gap", "materials", "region", "pairs")
+    own = BondLaw.KEYS[KINDS[bd["kind"]]]
+    for key, val in bd.items():
+        if key not in rule and key not in own and val != BOND[key].default:
+            raise ConfigError(f"{where}.{key}", val, f"not a {bd['kind']}-bond key; allowed: " + ", ".join(own))
+    region = None
+    if bd["region"] is not None:
+        if bd["region"] not in regions:
+            raise ConfigError(f"{where}.region", bd["region"],
+                              "unknown region; [[measurements]] names: " + (", ".join(regions) or "none"))
+        region = regions[bd["region"]]
+    b.add_bonds(bd["kind"], gap=bd["gap"], materials=bd["materials"], region=region, pairs=bd["pairs"], where=where,
+                **{k: bd[k] for k in own})
 
 
 def load(path: str) -> Scene:

@@ -221,13 +221,19 @@ class Simulation:
             b = self.engine.ball_arrays()
             self._fail(f"ball {bad} has a non-finite state (position {b['position'][bad].tolist()}, "
                        f"velocity {b['velocity'][bad].tolist()})", worst_contact=True)
+        if self.model.features.bonds:
+            bad = [k for k in ("pb_fn", "pb_fs", "pb_mn", "pb_ms", "cb_xi", "bu_fn", "bu_ukn", "bu_fs", "bu_uks")
+                   if not np.all(np.isfinite(getattr(e, k).to_numpy()))]
+            if bad:
+                self._fail(f"a bond has a non-finite state ({', '.join(bad)})")
         st = self.engine.contact_stats()
         if st["max_overlap_ratio"] > 0.5:
             self._fail(f"overlap reached {st['max_overlap_ratio']:.2f} of a ball radius", worst_contact=True)
         if self.model.features.energy:
             en = self.energies()
             scale = (abs(en["kinetic"]) + abs(en["strain"]) + abs(en["body"]) + abs(en["boundary"])
-                     + abs(en["damping"]) + abs(en["friction"]) + abs(self._energy0) + 1e-300)
+                     + abs(en["damping"]) + abs(en["friction"]) + abs(en["burgers"]) + abs(en["bond_break"])
+                     + abs(self._energy0) + 1e-300)
             if abs(en["total"]) > 0.5 * scale and abs(en["total"]) > 1e-12:
                 self._fail(f"energy balance broken: error {en['total']:.4g} J of {scale:.4g} J moved",
                            worst_contact=True)
@@ -293,21 +299,37 @@ class Simulation:
         field_[k] = [float(v) for v in velocity]
 
     def energies(self) -> dict[str, float]:
-        """Energy terms (J): kinetic, strain (stored in contacts), body and boundary work done
-        on the balls, viscous and local damping and friction dissipated; total = kinetic +
-        strain + dissipated − work done, minus its initial value (zero when conserved)."""
+        """Energy terms (J): kinetic, strain (stored in contacts and bonds; ``bond_strain`` is
+        the bonds' part), body and boundary work done on the balls, viscous and local damping,
+        friction, Burgers dashpots and sliders (``burgers``) and the strain released by bonds
+        that broke (``bond_break``); total = kinetic + strain + dissipated − work done, minus
+        its initial value (zero when conserved)."""
         acc = self._read("acc", self.engine.energy_acc.to_numpy)
         ke = float(self._read("ke", self.engine.kinetic_energy))
         strain = float(self._stats()["strain"])
         out = {"kinetic": ke, "strain": strain, "body": float(acc[0]), "boundary": float(acc[1]),
-               "damping": float(acc[2] + acc[3]), "local_damping": float(acc[3]), "friction": float(acc[4])}
-        total = ke + strain + out["damping"] + out["friction"] - out["body"] - out["boundary"]
+               "damping": float(acc[2] + acc[3]), "local_damping": float(acc[3]), "friction": float(acc[4]),
+               "bond_strain": 0.0, "burgers": 0.0, "bond_break": 0.0}
+        if self.model.features.bonds:
+            bacc = self._read("bacc", self.engine.bond_energy_acc.to_numpy)
+            out["bond_strain"] = float(self._read("bstrain", self.engine.bond_strain_energy))
+            out["strain"] += out["bond_strain"]
+            out["burgers"], out["bond_break"] = float(bacc[0]), float(bacc[1])
+        total = self._books(out)
         out["total"] = total - (self._energy0 if self._energy0 is not None else total)
         return out
 
+    @staticmethod
+    def _books(en: dict) -> float:
+        return (en["kinetic"] + en["strain"] + en["damping"] + en["friction"] + en["burgers"] + en["bond_break"]
+                - en["body"] - en["boundary"])
+
     def _energy_sum(self) -> float:
-        en = self.energies()
-        return en["kinetic"] + en["strain"] + en["damping"] + en["friction"] - en["body"] - en["boundary"]
+        return self._books(self.energies())
+
+    def bond_figures(self) -> dict[str, int]:
+        """Bonds installed (count), intact, broken, broken in tension and in shear."""
+        return self._read("bonds", self.engine.bond_counts)
 
     def _read(self, key, fn):
         """Value of ``fn()`` cached until the next step (several recorders share a reading)."""
@@ -340,6 +362,9 @@ class Simulation:
         for a in (self.model.radius, self.model.mass, self.model.material):
             h.update(np.ascontiguousarray(a).tobytes())
         h.update(repr(self.model.walls.names).encode())
+        if self.model.bonds is not None and self.model.bonds.count:
+            for a in (self.model.bonds.a, self.model.bonds.b, self.model.bonds.group):
+                h.update(np.ascontiguousarray(a).tobytes())
         return h.hexdigest()[:16]
 
     def save_checkpoint(self, path: str) -> None:

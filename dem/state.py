@@ -11,6 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 import taichi as ti
 
+from . import bonds as bonds_mod
+
 
 @dataclass
 class Capacities:
@@ -155,6 +157,8 @@ def allocate(e, model, caps: Capacities, real) -> None:
     # 4 max overlap / radius, 5 strain energy (J)
     e.stats = ti.field(real, 8)
     e.scratch = ti.field(real, 8)
+    # bond table (dem.bonds); size 1 in a bond-free scene
+    bonds_mod.allocate(e, model, caps, real)
 
 
 def _load(field, arr) -> None:
@@ -212,6 +216,7 @@ def upload(e, model, gravity) -> None:
             e.mesh_velocity[k] = w.mesh_velocity[k]
             e.mesh_material[k] = int(w.mesh_material[k])
             e.mesh_gid[k] = w.global_index("mesh", k)
+    bonds_mod.upload(e, model, _load)
 
 
 def snapshot(e) -> dict[str, np.ndarray]:
@@ -227,6 +232,8 @@ def snapshot(e) -> dict[str, np.ndarray]:
     out["trow_start"] = e.trow_start.to_numpy()
     out["tri_cand_count"] = e.tri_cand_count.to_numpy()
     out["tri_cand"] = e.tri_cand.to_numpy()
+    for name in bonds_mod.BOND_STATE_FIELDS:
+        out[name] = getattr(e, name).to_numpy()
     return out
 
 
@@ -253,3 +260,6 @@ def restore(e, snap: dict[str, np.ndarray]) -> None:
         dst[:, :k] = cand[:, :k]
         _load(e.tri_cand, dst)
         _load(e.tri_cand_count, cc.astype(np.int32))
+    for name in bonds_mod.BOND_STATE_FIELDS:
+        if name in snap:
+            _load(getattr(e, name), snap[name])
