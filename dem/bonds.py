@@ -185,16 +185,10 @@ class BondKernels:
                         if status == INTACT:
                             force = f
                             moment = m
-                            self.pb_fn[b] = fn
-                            self.pb_fs[b] = fs
-                            self.pb_mn[b] = mn
-                            self.pb_ms[b] = ms
-                        else:
+                        else:   # broken: its force and moment vanish, its strain is released
                             e_break = parallel_bond_energy(fn, fs, mn, ms, kn, ks, rbar)
-                            self.pb_fn[b] = 0.0
-                            self.pb_fs[b] = zero
-                            self.pb_mn[b] = 0.0
-                            self.pb_ms[b] = zero
+                            fn, fs, mn, ms = 0.0, zero, 0.0, zero
+                        self.pb_fn[b], self.pb_fs[b], self.pb_mn[b], self.pb_ms[b] = fn, fs, mn, ms
                 if ti.static(self.features.burgers):
                     if kind == KIND_BURGERS:
                         force, e_diss, e_break, status = self._burgers(b, par, n, vn, vt, twist, dt)
