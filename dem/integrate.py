@@ -108,6 +108,8 @@ class IntegratorKernels:
         self._kick_drift(dt)
         self._move_walls(dt)
         self._pair_forces(dt)
+        if ti.static(self.features.bonds):
+            self._bond_forces(dt)
         self._wall_forces(dt)
         self._final_kick(dt, alpha)
         return self._needs_rebuild(self.skin)
@@ -129,6 +131,8 @@ class IntegratorKernels:
             self._clump_prime_start()
         self._move_walls(0.0)
         self._pair_forces(0.0)
+        if ti.static(self.features.bonds):
+            self._bond_forces(0.0)
         self._wall_forces(0.0)
         if ti.static(self.features.clumps):
             self._clump_prime_end()

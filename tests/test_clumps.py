@@ -123,9 +123,9 @@ def test_symmetric_clump_dropped_flat_gets_no_spin():
 def test_polyhedral_clump_dropped_at_random_comes_to_rest(polyhedron):
     """A 12-sphere polyhedral clump dropped in a random orientation bounces, rocks and
     settles: after 0.6 s its kinetic energy is below 1e-12 of the drop energy, it does
-    not keep spinning (|ω| < 1e-6 rad/s), and the energy books balance within 5 % of
-    the energy dissipated (measured 3.2 % at 0.2 of the critical step, 1.9 % at 0.05: the
-    slip work of the friction books is first-order in dt, see the note in response.py)."""
+    not keep spinning (|ω| < 1e-6 rad/s), and the energy books balance within 2 % of
+    the energy dissipated by damping and friction (measured 1.3 %; with linear springs
+    0.12 %: Mindlin's shear stiffness follows the overlap, so ½ kt ξ² is not a potential)."""
     b = SceneBuilder()
     b.add_material(rock(mu=0.5, e=0.3))
     b.add_clump(polyhedron, [0, 0, 0.02], orientation="random", seed=2)
@@ -136,7 +136,7 @@ def test_polyhedral_clump_dropped_at_random_comes_to_rest(polyhedron):
     c = sim.engine.clump_arrays()
     assert en["kinetic"] < 1e-12 * en["body"]
     assert np.linalg.norm(c["angular_velocity"][0]) < 1e-6
-    assert abs(en["total"]) < 0.05 * (en["damping"] + en["friction"])
+    assert abs(en["total"]) < 0.02 * (en["damping"] + en["friction"])
     rest = c["position"][0].copy()
     sim.run(duration=0.05)
     assert np.linalg.norm(sim.engine.clump_arrays()["position"][0] - rest) < 1e-9
@@ -340,3 +340,34 @@ def test_scene_file_clump_errors_name_the_key(tmp_path):
     with pytest.raises(ConfigError, match=r"clumps\[0\]\.template"):
         scenefile.build(scenefile.resolve(dict(base, clumps=[{"template": "bad.npz", "position": [0, 0, 0]}])),
                         base_dir=str(tmp_path))
+
+
+def test_parallel_bond_joins_two_clumps_and_stretches_as_analysed():
+    """Bonds between clumps: two dumbbell clumps end to end get one parallel bond (the
+    touching members; members of one clump are never bonded). Pulled apart at relative
+    speed v, the bond stretches to v √(μ / (k̄n A)) (μ = M/2, A = πR̄²) within 1 % and
+    linear momentum holds to round-off."""
+    r, v, kn_bar = 0.005, 0.01, 1e10
+    dumbbell = template_from_spheres([[-r, 0, 0], [r, 0, 0]], [r, r])
+    b = SceneBuilder()
+    b.add_material(rock(model="linear"))
+    b.add_clump(dumbbell, [0, 0, 0], orientation=[1, 0, 0, 0], velocity=[-v, 0, 0])
+    b.add_clump(dumbbell, [4 * r, 0, 0], orientation=[1, 0, 0, 0], velocity=[v, 0, 0])
+    b.add_bonds("parallel", gap=1e-9, radius_multiplier=1.0, bond_normal_stiffness=kn_bar,
+                bond_shear_stiffness=0.4 * kn_bar, tensile_strength=1e9, cohesion=1e9)
+    sim = Simulation(b.finalize(), Settings(gravity=(0, 0, 0), safety=0.05))
+    bonds = sim.engine.bond_arrays()
+    owner = sim.model.clumps.ball_clump
+    assert len(bonds["i"]) == 1 and owner[bonds["i"][0]] != owner[bonds["j"][0]]
+    mass = sim.model.clumps.mass[0]
+    k = kn_bar * math.pi * r ** 2
+    period = 2 * math.pi * math.sqrt(0.5 * mass / k)
+    stretch = 0.0
+    while sim.time < 0.5 * period:
+        sim.run(steps=5)
+        c = sim.engine.clump_arrays()
+        stretch = max(stretch, c["position"][1, 0] - c["position"][0, 0] - 4 * r)
+    assert stretch == pytest.approx(2 * v * math.sqrt(0.5 * mass / k), rel=0.01)
+    c = sim.engine.clump_arrays()
+    assert abs(c["velocity"][:, 0].sum()) < 1e-12 * v
+    assert sim.bond_figures()["intact"] == 1

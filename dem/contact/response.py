@@ -47,7 +47,9 @@ def respond(law, n, delta, r_eff, m_eff, v_rel, v_damp, w_rel, xi, mr, dt,
     if ti.static(FRICTION):
         vt = v_rel - vn * n
         vdt = v_damp - vdn * n
-        xi = onto_plane(xi, n) + vt * dt
+        xi_old = onto_plane(xi, n)
+        du = vt * dt
+        xi = xi_old + du
         limit = law[COL_MU] * fn
         gt = law[COL_ETA_T] * ti.sqrt(m_eff * st)
         ft = -st * xi - gt * vdt
@@ -63,24 +65,26 @@ def respond(law, n, delta, r_eff, m_eff, v_rel, v_damp, w_rel, xi, mr, dt,
             if fsn > 0.0:
                 ft = fs * (limit / fsn)
                 new_xi = xi * (limit / fsn)
-            # the slider dissipates what the return to the limit releases from the trial
-            # spring; this stays exact when the limit itself drops (a contact unloading
-            # while sheared), where limit × slip would miss most of it. It is first-order
-            # in dt against the kicks' work in short slips (~3 % of the slip work in a
-            # bouncing clump at 0.2 of the critical step, ~1 % at 0.05)
-            e_fric = 0.5 * st * (xi.norm_sqr() - new_xi.norm_sqr())
+            # the slider dissipates the work done on the spring over the step (mean of its
+            # old and new force times the displacement) less what the spring kept; this
+            # stays exact when the limit itself drops (a contact unloading while sheared),
+            # where limit × slip would miss most of it
+            e_fric = st * (0.5 * (xi_old + new_xi).dot(du) - 0.5 * (new_xi.norm_sqr() - xi_old.norm_sqr()))
             xi = new_xi
         force += ft
         if ti.static(ROLLING):
             kr = st * r_eff * r_eff
             wb = w_rel - w_rel.dot(n) * n
-            mr = onto_plane(mr, n) - kr * wb * dt
+            mr_old = onto_plane(mr, n)
+            mr = mr_old - kr * wb * dt
             mlim = law[COL_MUR] * r_eff * fn
             mrn = mr.norm()
             if mrn > mlim:
                 scaled = mr * (mlim / mrn)
                 if kr > 0.0:
-                    e_fric += 0.5 * (mrn * mrn - mlim * mlim) / kr
+                    # as for the slider: work on the rolling spring less what it kept
+                    e_fric += (-0.5 * (mr_old + scaled).dot(wb) * dt
+                               - 0.5 * (scaled.norm_sqr() - mr_old.norm_sqr()) / kr)
                 mr = scaled
             moment = mr
     return force, moment, fn, xi, mr, e_damp, e_fric
