@@ -1,6 +1,4 @@
-"""The example notebooks run headless (nbclient, small sizes) and show what they promise.
-
-The pavement-mechanics notebook waits for bonded contacts ('Mastic contact laws')."""
+"""The example notebooks run headless (nbclient, small sizes) and show what they promise."""
 import os
 
 import base64
@@ -8,6 +6,7 @@ import html as _html
 import re
 
 import nbformat
+import pytest
 
 from app.viewer import recording
 
@@ -71,3 +70,26 @@ def test_shapes_notebook_runs_and_shows_the_templates(monkeypatch, tmp_path):
     assert "sphericity" in text and "volume error" in text
     (nodes,) = embedded_nodes(outputs(code[-1])[1], tmp_path)
     assert {"/mastic/clumps/t0", "/mastic/clumps/t1", "/mastic/clumps/t2", "/mastic/balls"} <= nodes
+
+
+def test_pavement_notebook_loads_a_bonded_slab_and_cracks_it(monkeypatch, tmp_path):
+    """The bonded two-layer slab: the floor carries the wheel load (within 1 %), the
+    surface deflects most under the plate, the overload breaks bonds in tension, and the
+    snapshots show force chains and the intact and broken bond layers."""
+    nb = run_notebook("pavement.ipynb", monkeypatch)
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    for c in code:
+        assert not any(o.get("output_type") == "error" for o in c.get("outputs", []))
+    text = "".join(outputs(c)[0] for c in code)
+    allhtml = "".join(outputs(c)[1] for c in code)
+    wheel, floor = (float(v) for v in re.search(r"wheel load ([\d.e+-]+) N, floor reaction ([\d.e+-]+) N", text).groups())
+    assert floor == pytest.approx(wheel, rel=0.01)
+    centre, edge = (float(v) for v in re.search(r"plate centre ([\d.e+-]+) mm, at the slab edge ([\d.e+-]+) mm", text).groups())
+    assert centre > 10 * abs(edge) > 0 or centre > 0 and edge == 0
+    broken, total, tension = (int(v) for v in re.search(r"(\d+) of (\d+) bonds broken \((\d+) in tension", text).groups())
+    assert total > 0 and 0 < broken < total and tension > 0
+    snaps = embedded_nodes(allhtml, tmp_path)
+    assert len(snaps) == 2
+    assert any(n.startswith("/mastic/chains/bin") for n in snaps[0])
+    assert "/mastic/bonds/intact" in snaps[0]
+    assert "/mastic/bonds/broken_in_tension" in snaps[1]

@@ -158,6 +158,8 @@ def raw_state(e, cache: dict | None = None) -> dict | None:
     contacts; ``Capturer`` checks once per scene that both agree with the engine's API."""
     if not all(hasattr(e, k) for k in _RAW_FIELDS):
         return None
+    if getattr(getattr(e, "features", None), "bonds", False):
+        return None          # bonds add their own contacts and hide the pairs they replace
     n = e.n_balls
     npairs = int(e.n_pairs[None])
     # per-ball tables that only change when the engine reorders its balls (at a rebuild)
