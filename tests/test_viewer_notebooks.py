@@ -23,6 +23,14 @@ def run_notebook(name, monkeypatch):
     return nb
 
 
+def code_cells(nb):
+    """The code cells of an executed notebook, none of which raised."""
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    for c in code:
+        assert not any(o.get("output_type") == "error" for o in c.get("outputs", []))
+    return code
+
+
 def embedded_nodes(html_text, tmp_path):
     """Scene nodes of every viser recording embedded in an output's HTML."""
     found = []
@@ -45,10 +53,7 @@ def outputs(cell):
 
 
 def test_quickstart_notebook_runs_and_shows_views_and_plots(monkeypatch, tmp_path):
-    nb = run_notebook("quickstart.ipynb", monkeypatch)
-    code = [c for c in nb.cells if c.cell_type == "code"]
-    for c in code:
-        assert not any(o.get("output_type") == "error" for o in c.get("outputs", []))
+    code = code_cells(run_notebook("quickstart.ipynb", monkeypatch))
     allhtml = "".join(outputs(c)[1] for c in code)
     alltext = "".join(outputs(c)[0] for c in code)
     assert 'iframe src="http://127.0.0.1:' in allhtml                 # the live view
@@ -62,10 +67,7 @@ def test_quickstart_notebook_runs_and_shows_views_and_plots(monkeypatch, tmp_pat
 
 
 def test_shapes_notebook_runs_and_shows_the_templates(monkeypatch, tmp_path):
-    nb = run_notebook("shapes.ipynb", monkeypatch)
-    code = [c for c in nb.cells if c.cell_type == "code"]
-    for c in code:
-        assert not any(o.get("output_type") == "error" for o in c.get("outputs", []))
+    code = code_cells(run_notebook("shapes.ipynb", monkeypatch))
     text = "".join(outputs(c)[0] for c in code)
     assert "sphericity" in text and "volume error" in text
     (nodes,) = embedded_nodes(outputs(code[-1])[1], tmp_path)
@@ -76,10 +78,7 @@ def test_pavement_notebook_loads_a_bonded_slab_and_cracks_it(monkeypatch, tmp_pa
     """The bonded two-layer slab: the floor carries the wheel load (within 1 %), the
     surface deflects most under the plate, the overload breaks bonds in tension, and the
     snapshots show force chains and the intact and broken bond layers."""
-    nb = run_notebook("pavement.ipynb", monkeypatch)
-    code = [c for c in nb.cells if c.cell_type == "code"]
-    for c in code:
-        assert not any(o.get("output_type") == "error" for o in c.get("outputs", []))
+    code = code_cells(run_notebook("pavement.ipynb", monkeypatch))
     text = "".join(outputs(c)[0] for c in code)
     allhtml = "".join(outputs(c)[1] for c in code)
     wheel, floor = (float(v) for v in re.search(r"wheel load ([\d.e+-]+) N, floor reaction ([\d.e+-]+) N", text).groups())
