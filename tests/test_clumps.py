@@ -258,7 +258,7 @@ def test_clumps_resume_bit_identical_from_a_checkpoint(tmp_path, polyhedron):
         assert np.array_equal(a[key], b_[key]), key
 
 
-def test_viewer_draws_each_clump_as_its_true_shape(polyhedron):
+def test_viewer_draws_each_clump_as_its_true_shape(polyhedron, tmp_path):
     """The viewer gets one instanced true-shape mesh per template, placed at each clump's
     centroid with its orientation, and hides the member spheres."""
     from app.viewer.frame import DisplayOptions, compose
@@ -283,6 +283,12 @@ def test_viewer_draws_each_clump_as_its_true_shape(polyhedron):
     assert np.allclose(frame.clumps[0].positions, c["position"][:2])
     assert np.allclose(frame.clumps[1].wxyz, c["orientation"][2:])
     assert frame.balls.index.tolist() == [0]          # only the free ball is drawn as a sphere
+    # the real viser scene: one instanced node per template
+    from app import notebook
+    from app.viewer import recording
+    path = str(tmp_path / "clumps.viser")
+    notebook.snapshot(sim).save(path)
+    assert {"/mastic/clumps/t0", "/mastic/clumps/t1", "/mastic/balls"} <= recording.load(path).node_names
 
 
 def _template_file(tmp_path, template, name):
