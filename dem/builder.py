@@ -285,7 +285,8 @@ class SceneBuilder:
         dens = np.array([self.materials[m].density for m in bmat], float)
         mass = dens * 4.0 / 3.0 * math.pi * radius ** 3
         if clumps.count:
-            # a member's mass is the clump's effective mass at that member (see Model)
+            # a member's mass is the clump's effective mass at the member's centre (see
+            # Model); contacts further out see less, which the step's safety factor covers
             mem = clumps.ball_clump >= 0
             c = clumps.ball_clump[mem]
             d2 = np.sum(clumps.member_offset[mem] ** 2, axis=1)

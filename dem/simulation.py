@@ -297,6 +297,10 @@ class Simulation:
         if not self.model.features.body_forces:
             raise ConfigError("simulation.body_forces", False,
                               "set body_forces = true (or give a ball a force) to apply body forces")
+        owner = self.model.clumps.ball_clump
+        if len(owner) > ball and owner[ball] >= 0:
+            raise ConfigError("simulation.body_force", ball,
+                              f"ball {ball} is a member of clump {int(owner[ball])}; body forces act on free balls")
         k = self.engine.slot(ball)
         new = np.array([float(v) for v in force])
         old = np.array(self.engine.body_force[k], float)

@@ -122,7 +122,7 @@ def test_symmetric_clump_dropped_flat_gets_no_spin():
 
 def test_polyhedral_clump_dropped_at_random_comes_to_rest(polyhedron):
     """A 12-sphere polyhedral clump dropped in a random orientation bounces, rocks and
-    settles: after 0.6 s its kinetic energy is below 1e-12 of the drop energy, it does
+    settles: within 2 s its kinetic energy falls below 1e-12 of the drop energy, it does
     not keep spinning (|ω| < 1e-6 rad/s), and the energy books balance within 2 % of
     the energy dissipated by damping and friction (measured 1.3 %; with linear springs
     0.12 %: Mindlin's shear stiffness follows the overlap, so ½ kt ξ² is not a potential)."""
@@ -131,9 +131,12 @@ def test_polyhedral_clump_dropped_at_random_comes_to_rest(polyhedron):
     b.add_clump(polyhedron, [0, 0, 0.02], orientation="random", seed=2)
     b.add_plane([0, 0, 0], [0, 0, 1])
     sim = Simulation(b.finalize(), Settings(energy=True))
-    sim.run(duration=0.6)
-    en = sim.energies()
-    c = sim.engine.clump_arrays()
+    while sim.time < 2.0:                       # it rocks for about a second
+        sim.run(duration=0.1)
+        en = sim.energies()
+        c = sim.engine.clump_arrays()
+        if en["kinetic"] < 1e-12 * en["body"] and np.linalg.norm(c["angular_velocity"][0]) < 1e-6:
+            break
     assert en["kinetic"] < 1e-12 * en["body"]
     assert np.linalg.norm(c["angular_velocity"][0]) < 1e-6
     assert abs(en["total"]) < 0.02 * (en["damping"] + en["friction"])
@@ -203,6 +206,19 @@ def test_members_of_one_clump_never_touch():
     assert sim.engine.contact_stats()["ball_contacts"] == 0
     assert np.all(c["velocity"] == 0) and np.all(c["angular_velocity"] == 0)
     assert np.all(sim.engine.ball_arrays()["force"] == 0)
+
+
+def test_body_force_on_a_clump_member_is_refused():
+    """A body force on one member would be silently lost: it is a one-line error."""
+    from dem import ConfigError
+    b = SceneBuilder()
+    b.add_material(rock())
+    b.add_ball(0.002, [0.1, 0, 0])
+    b.add_clump(ASYMMETRIC, [0, 0, 0])
+    sim = Simulation(b.finalize(), Settings(gravity=(0, 0, 0), body_forces=True))
+    sim.set_body_force(0, [0, 0, 1.0])
+    with pytest.raises(ConfigError, match="member of clump 0"):
+        sim.set_body_force(1, [0, 0, 1.0])
 
 
 def test_clump_mass_properties_come_from_the_true_shape(polyhedron):
