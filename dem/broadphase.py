@@ -1,8 +1,21 @@
 """Broad phase: dense cell grid with counting sort, and a half Verlet list (CSR) with a skin.
 
-The list holds every pair (i < j) closer than r_i + r_j + skin; it stays valid until some
-ball has moved more than skin/2 since the last build. Rebuilding carries each pair's
-contact history (tangential spring, rolling moment, last force) over to the new list.
+The list holds every pair (i < j) closer than r_i + r_j + skin, in the row of the smaller
+slot; it stays valid until some ball has moved more than skin/2 since the last build.
+
+Rebuilding carries each pair's contact history (tangential spring, rolling moment, last
+force) over to the new list.
+
+Polydisperse scenes use a hierarchical grid (``engine.n_levels`` > 1, fixed at compile
+time): balls are binned by size class into levels with cells of their own size
+(h_l = 2 b_l + skin, b_l the level's largest radius) and stored level by level (smallest
+balls first, cell order within a level). A ball searches its own level (partners j > i)
+and every level of larger balls, in each only the cells its cut-off sphere's bounding box
+touches (1 or 2 a direction, where the single-level grid visits 3), so each pair is found
+once, from the smaller ball. Smaller levels have smaller slots, so that ball is also the
+smaller slot: the row-of-min(i, j) rule that the history carry-over, the transposed list,
+the bond links and the readers rely on holds unchanged. A single-level scene compiles to
+the plain dense grid.
 Mesh walls get a per-ball list of candidate triangles closer than r + skin.
 """
 import taichi as ti
@@ -26,6 +39,38 @@ class BroadphaseKernels:
         return c[0] + d[0] * (c[1] + d[1] * c[2])
 
     @ti.func
+    def _level_of(self, r):
+        """Grid level of a ball of radius ``r`` (0: smallest balls)."""
+        lev = 0
+        for L in ti.static(range(self.n_levels - 1)):
+            if r > self.lvl_rmax[L]:
+                lev = L + 1
+        return lev
+
+    @ti.func
+    def _lvl_coords(self, x, L):
+        c = ti.cast(ti.floor((x - self.lvl_lo[L]) / self.lvl_h[L]), ti.i32)
+        d = self.lvl_dims[L]
+        return ti.Vector([ti.min(ti.max(c[0], 0), d[0] - 1), ti.min(ti.max(c[1], 0), d[1] - 1),
+                          ti.min(ti.max(c[2], 0), d[2] - 1)])
+
+    @ti.func
+    def _lvl_cell(self, c, L):
+        d = self.lvl_dims[L]
+        return self.lvl_off[L] + c[0] + d[0] * (c[1] + d[1] * c[2])
+
+    @ti.func
+    def _ball_cell(self, i):
+        """Cell of ball ``i`` (cells of all levels are numbered level after level)."""
+        c = 0
+        if ti.static(self.n_levels == 1):
+            c = self.cell_id(self.cell_coords(self.pos[i]))
+        else:
+            lev = self._level_of(self.radius[i])
+            c = self._lvl_cell(self._lvl_coords(self.pos[i], lev), lev)
+        return c
+
+    @ti.func
     def _may_touch(self, i, j):
         """False for two members of one clump (rigidly joined: never in contact)."""
         ok = True
@@ -38,13 +83,15 @@ class BroadphaseKernels:
     def _bin(self):
         """Counting sort of the balls into cells: cell_start, cell_balls, ball_cell."""
         ncell = self.grid_dims[None][0] * self.grid_dims[None][1] * self.grid_dims[None][2]
+        if ti.static(self.n_levels > 1):
+            ncell = self.lvl_off[self.n_levels]
         ti.loop_config(serialize=self.serial)
         for c in range(ncell):
             self.cell_count[c] = 0
             self.cell_fill[c] = 0
         ti.loop_config(serialize=self.serial)
         for i in range(self.n_balls):
-            c = self.cell_id(self.cell_coords(self.pos[i]))
+            c = self._ball_cell(i)
             self.ball_cell[i] = c
             ti.atomic_add(self.cell_count[c], 1)
         ti.loop_config(serialize=True)
@@ -61,13 +108,52 @@ class BroadphaseKernels:
             self.cell_balls[self.cell_start[c] + slot] = i
 
     @ti.func
-    def _count_rows(self, skin):
-        """Partners j > i of each ball within r_i + r_j + skin → row_start_new; the total."""
-        ti.loop_config(serialize=self.serial)
-        for i in range(self.n_balls):
-            cnt = 0
-            xi = self.pos[i]
-            ri = self.radius[i]
+    def _take_pair(self, i, j, xi, ri, skin, k, a, write: ti.template()):
+        """Entry ``k`` for the pair (i, j) if it is within the cut-off; returns the next k.
+        write: store it (with the history carried from the old list), else only count."""
+        kk = k
+        if self._may_touch(i, j):
+            cut = ri + self.radius[j] + skin
+            if (self.pos[j] - xi).norm_sqr() < cut * cut:
+                if ti.static(write):
+                    self._store_pair(k, j, a)
+                kk = k + 1
+        return kk
+
+    @ti.func
+    def _store_pair(self, k, j, a):
+        self.nbr_new[k] = j
+        zero = ti.Vector([0.0, 0.0, 0.0])
+        self.pair_xi_new[k] = zero
+        self.pair_force_new[k] = zero
+        if ti.static(self.features.rolling):
+            self.pair_mr_new[k] = zero
+        # the old list held this pair in the row of the smaller old slot; seen from the
+        # other side the history vectors change sign
+        b = self.perm[j]
+        lo = ti.min(a, b)
+        hi = ti.max(a, b)
+        sign = 1.0
+        if a > b:
+            sign = -1.0
+        for p in range(self.row_start[lo], self.row_start[lo + 1]):
+            if self.nbr[p] == hi:
+                self.pair_xi_new[k] = sign * self.pair_xi[p]
+                self.pair_force_new[k] = sign * self.pair_force[p]
+                if ti.static(self.features.rolling):
+                    self.pair_mr_new[k] = sign * self.pair_mr[p]
+
+    @ti.func
+    def _scan_row(self, i, skin, k0, write: ti.template()):
+        """Visit the partners of ball ``i`` (each pair once, see the module doc) starting at
+        entry ``k0``; returns the entry after the last one."""
+        k = k0
+        xi = self.pos[i]
+        ri = self.radius[i]
+        a = 0
+        if ti.static(write):
+            a = self.perm[i]     # ball i's slot in the old list
+        if ti.static(self.n_levels == 1):
             ci = self.cell_coords(xi)
             d = self.grid_dims[None]
             for dz in range(-1, 2):
@@ -78,11 +164,33 @@ class BroadphaseKernels:
                             cid = self.cell_id(cc)
                             for q in range(self.cell_start[cid], self.cell_start[cid + 1]):
                                 j = self.cell_balls[q]
-                                if j > i and self._may_touch(i, j):
-                                    cut = ri + self.radius[j] + skin
-                                    if (self.pos[j] - xi).norm_sqr() < cut * cut:
-                                        cnt += 1
-            self.nbr_count[i] = cnt
+                                if j > i:
+                                    k = self._take_pair(i, j, xi, ri, skin, k, a, write)
+        else:
+            li = self._level_of(ri)
+            for L in range(li, self.n_levels):
+                # only the cells that the cut-off sphere's bounding box touches: 1 or 2 per
+                # axis (at most r_i + b_L + skin ≤ the cell size), instead of 27 cells
+                reach = (ri + self.lvl_rmax[L] + skin) * (1.0 + 1e-6)
+                c0 = self._lvl_coords(xi - reach, L)
+                c1 = self._lvl_coords(xi + reach, L)
+                for cz in range(c0[2], c1[2] + 1):
+                    for cy in range(c0[1], c1[1] + 1):
+                        for cx in range(c0[0], c1[0] + 1):
+                            cid = self._lvl_cell(ti.Vector([cx, cy, cz]), L)
+                            for q in range(self.cell_start[cid], self.cell_start[cid + 1]):
+                                j = self.cell_balls[q]
+                                # own level: j > i; larger balls' levels: every ball
+                                if L > li or j > i:
+                                    k = self._take_pair(i, j, xi, ri, skin, k, a, write)
+        return k
+
+    @ti.func
+    def _count_rows(self, skin):
+        """Partners of each ball within r_i + r_j + skin → row_start_new; the total."""
+        ti.loop_config(serialize=self.serial)
+        for i in range(self.n_balls):
+            self.nbr_count[i] = self._scan_row(i, skin, 0, False)
         ti.loop_config(serialize=True)
         for _ in range(1):
             s = 0
@@ -163,45 +271,7 @@ class BroadphaseKernels:
         """Write the new rows and carry the history of pairs that were already listed."""
         ti.loop_config(serialize=self.serial)
         for i in range(self.n_balls):
-            k = self.row_start_new[i]
-            xi = self.pos[i]
-            ri = self.radius[i]
-            ci = self.cell_coords(xi)
-            d = self.grid_dims[None]
-            a = self.perm[i]
-            for dz in range(-1, 2):
-                for dy in range(-1, 2):
-                    for dx in range(-1, 2):
-                        cc = ci + ti.Vector([dx, dy, dz])
-                        if 0 <= cc[0] < d[0] and 0 <= cc[1] < d[1] and 0 <= cc[2] < d[2]:
-                            cid = self.cell_id(cc)
-                            for q in range(self.cell_start[cid], self.cell_start[cid + 1]):
-                                j = self.cell_balls[q]
-                                if j > i and self._may_touch(i, j):
-                                    cut = ri + self.radius[j] + skin
-                                    if (self.pos[j] - xi).norm_sqr() < cut * cut:
-                                        self.nbr_new[k] = j
-                                        zero = ti.Vector([0.0, 0.0, 0.0])
-                                        self.pair_xi_new[k] = zero
-                                        self.pair_force_new[k] = zero
-                                        if ti.static(self.features.rolling):
-                                            self.pair_mr_new[k] = zero
-                                        # the old list held this pair in the row of the
-                                        # smaller old slot; seen from the other side the
-                                        # history vectors change sign
-                                        b = self.perm[j]
-                                        lo = ti.min(a, b)
-                                        hi = ti.max(a, b)
-                                        sign = 1.0
-                                        if a > b:
-                                            sign = -1.0
-                                        for p in range(self.row_start[lo], self.row_start[lo + 1]):
-                                            if self.nbr[p] == hi:
-                                                self.pair_xi_new[k] = sign * self.pair_xi[p]
-                                                self.pair_force_new[k] = sign * self.pair_force[p]
-                                                if ti.static(self.features.rolling):
-                                                    self.pair_mr_new[k] = sign * self.pair_mr[p]
-                                        k += 1
+            self._scan_row(i, skin, self.row_start_new[i], True)
         ti.loop_config(serialize=self.serial)
         for i in range(self.n_balls + 1):
             self.row_start[i] = self.row_start_new[i]

@@ -6,6 +6,7 @@ features. It knows nothing about files, recorders or protocols; ``Simulation`` d
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import taichi as ti
@@ -22,24 +23,88 @@ from .probe import ProbeKernels
 
 MAX_CELLS = 1 << 23
 SERIAL_BELOW = 15000
+# hierarchical grid: one level per factor LEVEL_RATIO of radius, at most MAX_LEVELS
+LEVEL_RATIO = 2.0
+MAX_LEVELS = 4
 
 
-def default_capacities(model: Model, skin: float) -> state_mod.Capacities:
+def default_capacities(model: Model, skin: float, levels: int | None = None) -> state_mod.Capacities:
     """Table sizes from the initial scene: 1.25 × the pairs and ball–wall entries found now,
     but at least what a settled packing needs (3.5 pairs and 0.6 wall entries per ball), so
     a pour from a loose cloud does not outgrow them; a table that still fills up is grown
     by the simulation (at the cost of a recompile)."""
     from scipy.spatial import cKDTree
     n = model.n_balls
+    grid = grid_levels(model, skin, levels)
     pairs = 0
-    if n > 1:
+    if n > 1 and len(grid) == 1:
         rmax = float(model.radius.max())
         tree = cKDTree(model.position)
         pairs = int(tree.count_neighbors(tree, 2 * rmax + skin) - n) // 2
+    elif n > 1:
+        pairs = _level_pair_estimate(model, skin, grid)
     went = _wall_entries(model, skin) if model.walls.count else 0
     return state_mod.Capacities(pairs=int(max(1.25 * pairs, 3.5 * n)) + 64,
                                 wall_entries=int(max(1.25 * went, 0.6 * n if model.walls.count else 0)) + 64,
-                                cells=_grid_shape(model, skin)[2], triangles=8, skin=skin)
+                                cells=sum(g["cells"] for g in grid), triangles=8, skin=skin)
+
+
+def _level_pair_estimate(model: Model, skin: float, grid: list[dict]) -> int:
+    """Upper bound of the pairs within r_i + r_j + skin, level by level (each ball against
+    the balls of its own and of larger levels within r_i + b_L + skin)."""
+    from scipy.spatial import cKDTree
+    x, r = model.position, model.radius
+    lev = level_of(r, grid)
+    total = 0
+    for L, g in enumerate(grid):
+        sel = lev == L
+        if not sel.any():
+            continue
+        tree = cKDTree(x[sel])
+        low = lev <= L
+        cnt = tree.query_ball_point(x[low], r[low] + g["rmax"] + skin, return_length=True)
+        same = lev[low] == L
+        total += int(cnt[~same].sum()) + (int(cnt[same].sum()) - int(same.sum())) // 2
+    return total
+
+
+def level_bounds(radius: np.ndarray, levels: int | None = None) -> list[float]:
+    """Upper radius bound (m) of each grid level, smallest first. ``levels`` None: one level
+    per factor LEVEL_RATIO between the smallest and largest radius (at most MAX_LEVELS), so a
+    monodisperse or narrow scene gets the single-level grid."""
+    if len(radius) == 0:
+        return [1.0]
+    rmin, rmax = float(radius.min()), float(radius.max())
+    ratio = rmax / rmin
+    if levels is None:
+        levels = 1 if ratio <= LEVEL_RATIO else min(MAX_LEVELS, int(math.ceil(math.log(ratio) / math.log(LEVEL_RATIO))))
+    levels = max(1, int(levels))
+    return [rmin * ratio ** ((k + 1) / levels) for k in range(levels - 1)] + [rmax]
+
+
+def level_of(radius: np.ndarray, grid: list[dict]) -> np.ndarray:
+    """Level of each ball, as the kernels assign it (first level whose bound it fits)."""
+    lev = np.zeros(len(radius), np.int32)
+    for g in grid[:-1]:
+        lev += radius > g["rmax"]
+    return lev
+
+
+def grid_levels(model: Model, skin: float, levels: int | None = None) -> list[dict]:
+    """The broad-phase grid, one dict a level: rmax (its radius bound, m), lo (m), h (m),
+    dims, cells and off (its first cell). One level is the plain grid of ``_grid_shape``."""
+    bounds = level_bounds(model.radius, levels)
+    if len(bounds) == 1:
+        lo, h, ncell, dims = _grid_shape(model, skin)
+        return [{"rmax": bounds[0], "lo": lo, "h": h, "dims": dims, "cells": ncell, "off": 0}]
+    out, off = [], 0
+    counts = np.bincount(level_of(model.radius, [{"rmax": b} for b in bounds]), minlength=len(bounds))
+    for b, nl in zip(bounds, counts):
+        # a hair over 2 b + skin, so a radius rounded to f32 still fits its level's cells
+        lo, h, ncell, dims = _grid_shape(model, skin, rmax=b * (1 + 1e-6), n=int(nl))
+        out.append({"rmax": b, "lo": lo, "h": h, "dims": dims, "cells": ncell, "off": off})
+        off += ncell
+    return out
 
 
 def _wall_entries(model: Model, skin: float) -> int:
@@ -63,12 +128,13 @@ def _wall_entries(model: Model, skin: float) -> int:
     return total
 
 
-def _grid_shape(model: Model, skin: float):
-    rmax = float(model.radius.max()) if model.n_balls else 1.0
+def _grid_shape(model: Model, skin: float, rmax: float | None = None, n: int | None = None):
+    if rmax is None:
+        rmax = float(model.radius.max()) if model.n_balls else 1.0
     h = 2.0 * rmax + skin
     lo, hi = model.domain(pad=h)
     ext = np.maximum(hi - lo, h)
-    n = model.n_balls
+    n = model.n_balls if n is None else n
     # at most a few cells per ball and never more than MAX_CELLS
     limit = min(MAX_CELLS, max(64, 8 * n))
     while np.prod(np.ceil(ext / h)) > limit:
@@ -82,27 +148,41 @@ class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ClumpKernels, P
     """Fields and kernels of one scene. ``skin`` (m) is the Verlet-list margin."""
 
     def __init__(self, model: Model, real, gravity, skin: float, caps: state_mod.Capacities | None = None,
-                 parallel: bool | None = None):
+                 parallel: bool | None = None, levels: int | None = None):
         self.model = model
         self.features = model.features
         # a parallel task costs 60–100 µs to launch on a 2-core CPU and a step has ~10 of them:
         # below ~15 000 balls one thread is faster (dense lattice: 7.0e6 vs 3.1e6 p-s/s at 2 000)
         self.serial = (model.n_balls < SERIAL_BELOW) if parallel is None else not parallel
-        caps = caps or default_capacities(model, skin)
+        caps = caps or default_capacities(model, skin, levels)
         caps.skin = float(skin)
+        # broad-phase levels (1: the plain dense grid); compiled in as a constant
+        self.grid = grid_levels(model, skin, levels)
+        self.n_levels = len(self.grid)
         state_mod.allocate(self, model, caps, real)
         state_mod.upload(self, model, gravity)
-        lo, h, ncell, dims = _grid_shape(model, skin)
+        ncell = sum(g["cells"] for g in self.grid)
         if ncell > caps.cells:
             raise CapacityError("cells", ncell, caps.cells)
-        self.grid_lo[None] = [float(v) for v in lo]
-        self.grid_h[None] = float(h)
-        self.grid_dims[None] = [int(v) for v in dims]
+        g0 = self.grid[0]
+        self.grid_lo[None] = [float(v) for v in g0["lo"]]
+        self.grid_h[None] = float(g0["h"])
+        self.grid_dims[None] = [int(v) for v in g0["dims"]]
+        nl = self.n_levels
+        self.lvl_lo, self.lvl_h, self.lvl_rmax = ti.Vector.field(3, real, nl), ti.field(real, nl), ti.field(real, nl)
+        self.lvl_dims, self.lvl_off = ti.Vector.field(3, ti.i32, nl), ti.field(ti.i32, nl + 1)
+        state_mod._load(self.lvl_lo, np.array([g["lo"] for g in self.grid], float))
+        state_mod._load(self.lvl_h, np.array([g["h"] for g in self.grid], float))
+        state_mod._load(self.lvl_rmax, np.array([g["rmax"] for g in self.grid], float))
+        state_mod._load(self.lvl_dims, np.array([g["dims"] for g in self.grid], np.int32))
+        state_mod._load(self.lvl_off, np.array([g["off"] for g in self.grid] + [ncell], np.int32))
         self.rebuilds = 0
+        self.rebuild_time = 0.0   # s spent in rebuild()
 
     # ---- neighbour list ----------------------------------------------------------------
     def rebuild(self) -> None:
         """Rebuild the neighbour and wall lists; raises ``CapacityError`` if a table is full."""
+        t0 = time.perf_counter()
         skin = self.skin
         if self.features.meshes:
             most = int(self._mesh_candidates(skin))
@@ -125,6 +205,7 @@ class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ClumpKernels, P
         if self.features.bonds:
             self._link_pairs()
         self.rebuilds += 1
+        self.rebuild_time += time.perf_counter() - t0
 
     # ---- readings ----------------------------------------------------------------------
     def contact_stats(self) -> dict[str, float]:

@@ -93,3 +93,74 @@ def cloud(c: dict, where: str, avoid: tuple[np.ndarray, np.ndarray] | None = Non
             tree = cKDTree(placed[:accepted])
             pending = []
     return radii, placed[m:]
+
+
+def power_law_radii(n: int, rmin: float, rmax: float, rng, exponent: float = 4.0) -> np.ndarray:
+    """``n`` radii (m) in [rmin, rmax] with number density ∝ r^−exponent, largest first.
+    exponent 4: equal solid volume in every logarithmic size interval (a Fuller-like
+    grading, as aggregate and mastic balls span it in a specimen); 0: uniform."""
+    u = rng.random(n)
+    if exponent == 1.0:
+        r = rmin * (rmax / rmin) ** u
+    else:
+        a = 1.0 - exponent
+        r = (rmin ** a + u * (rmax ** a - rmin ** a)) ** (1.0 / a)
+    return np.sort(r)[::-1]
+
+
+def scatter_in_box(radii: np.ndarray, lo, hi, rng, classes: int = 12, rounds: int = 2000) -> np.ndarray:
+    """Centres (m) for ``radii`` (placed largest first) inside the box [lo, hi] without
+    overlap, by vectorised dart throwing: the balls go in size classes (log-spaced); each
+    round draws a position for every unplaced ball of the class, keeps those clear of the
+    placed balls (nearest neighbour per placed class against r + that class's largest
+    radius, a conservative test) and of the earlier candidates of the round. Raises
+    ``ConfigError`` when the box is too full to place them in ``rounds`` rounds a class."""
+    radii = np.asarray(radii, float)
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    n = len(radii)
+    out = np.full((n, 3), np.nan)
+    if n == 0:
+        return out.reshape(0, 3)
+    rmin, rmax = float(radii.min()), float(radii.max())
+    if np.any(hi - lo <= 2 * rmax):
+        raise ConfigError("box", [lo.tolist(), hi.tolist()], "must be larger than the largest ball")
+    edges = rmin * (rmax / rmin) ** (np.arange(1, classes) / classes) if rmax > rmin else np.zeros(0)
+    cls = np.searchsorted(edges, radii)            # 0 smallest … classes-1 largest
+    trees = []                                     # (tree, largest radius) of placed classes
+    for c in sorted(set(cls.tolist()), reverse=True):
+        todo = np.flatnonzero(cls == c)
+        rc = float(radii[todo].max())
+        old, recent = np.zeros(0, int), np.zeros(0, int)    # placed of this class: in old_tree, since
+        old_tree = None
+        for _ in range(rounds):
+            if len(todo) == 0:
+                break
+            r = radii[todo]
+            p = lo + r[:, None] + rng.random((len(todo), 3)) * (hi - lo - 2 * r[:, None])
+            ok = np.ones(len(todo), bool)
+            mine = [(old_tree, rc)] if old_tree is not None else []
+            if len(recent):
+                mine.append((cKDTree(out[recent]), rc))
+            for tree, rt in trees + mine:
+                d, _ = tree.query(p, k=1, distance_upper_bound=float(r.max()) + rt)
+                ok &= d >= r + rt
+            # candidates of this round against each other: the later one of a close pair goes
+            cand = np.flatnonzero(ok)
+            if len(cand) > 1:
+                pairs = cKDTree(p[cand]).query_pairs(2 * float(r.max()), output_type="ndarray")
+                if len(pairs):
+                    a, b = pairs.min(axis=1), pairs.max(axis=1)
+                    clash = np.linalg.norm(p[cand[a]] - p[cand[b]], axis=1) < r[cand[a]] + r[cand[b]]
+                    ok[cand[b[clash]]] = False
+            keep = todo[ok]
+            out[keep] = p[ok]
+            recent = np.concatenate([recent, keep])
+            if len(recent) > 0.05 * len(old) + 64:
+                old = np.concatenate([old, recent])
+                old_tree, recent = cKDTree(out[old]), np.zeros(0, int)
+            todo = todo[~ok]
+        if len(todo):
+            raise ConfigError("count", n, f"{len(todo)} balls of radius ≤ {radii[todo].max():.4g} m did not fit; "
+                              "enlarge the box")
+        trees.append((cKDTree(out[cls == c]), rc))
+    return out

@@ -42,6 +42,8 @@ class Settings:
         on anyway when a ball was given a force).
     parallel: run the kernels' loops on all threads (True) or one (False); None: parallel
         from 15 000 balls, where it starts to pay for the task launches.
+    grid_levels: levels of the broad-phase grid (balls binned by size, cells of each level's
+        size); None: one per factor 2 of radius, at most 4 (one for a monodisperse scene).
     """
     dt: float | str = "auto"
     safety: float = 0.2
@@ -55,6 +57,7 @@ class Settings:
     check_every: int = 200
     body_forces: bool = False
     parallel: bool | None = None
+    grid_levels: int | None = None
 
     def validate(self) -> None:
         if isinstance(self.dt, str):
@@ -74,6 +77,8 @@ class Settings:
         runtime.real_type(self.precision)
         if self.arch not in ("cpu", "cuda"):
             raise ConfigError("simulation.arch", self.arch, 'allowed: "cpu" or "cuda"')
+        if self.grid_levels is not None and not (1 <= int(self.grid_levels) <= 16):
+            raise ConfigError("simulation.grid_levels", self.grid_levels, "must be an integer from 1 to 16")
         if int(self.check_every) < 1:
             raise ConfigError("simulation.check_every", self.check_every, "must be an integer ≥ 1")
 
@@ -128,7 +133,8 @@ class Simulation:
     # ---- engine lifecycle ----------------------------------------------------------------
     def _new_engine(self, caps):
         real = runtime.real_type(self.settings.precision)
-        return Engine(self.model, real, self.gravity, self.skin, caps, self.settings.parallel)
+        return Engine(self.model, real, self.gravity, self.skin, caps, self.settings.parallel,
+                      self.settings.grid_levels)
 
     def rebuild(self) -> None:
         """Rebuild the neighbour lists, growing any table that is too small."""

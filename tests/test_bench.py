@@ -42,3 +42,18 @@ def test_accuracy_benchmark_at_the_default_step(tmp_path):
     assert res["recommended_safety"] == 0.2
     plot(res, str(tmp_path / "acc.png"))
     assert (tmp_path / "acc.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_polydisperse_benchmark_writes_its_figures(tmp_path):
+    out = tmp_path / "p.json"
+    assert main(["bench", "polydisperse", "--n", "2000", "--steps", "20", "--json", str(out)]) == 0
+    res = json.loads(out.read_text())
+    poly, mono = res["polydisperse"], res["monodisperse"]
+    assert poly["n"] == mono["n"] == 2000
+    assert poly["radius_max"] / poly["radius_min"] > 8 and mono["radius_max"] == mono["radius_min"]
+    assert poly["grid_levels"] > 1 and mono["grid_levels"] == 1
+    for r in (poly, mono):
+        for key in ("particle_steps_per_second", "wall_time", "bytes_per_particle", "peak_rss_bytes", "dt"):
+            assert r[key] > 0
+        assert r["rebuilds"] >= 0 and 0 <= r["rebuild_time"] <= r["wall_time"]
+    assert res["cost_ratio"] > 0 and res["target_cost_ratio"] == 2.0

@@ -19,6 +19,22 @@ def _throughput(args) -> int:
     return 0
 
 
+def _polydisperse(args) -> int:
+    from .polydisperse import polydisperse, report
+    from .throughput import write_json
+    if args.n < 8:
+        raise ConfigError("--n", args.n, "must be ≥ 8 balls")
+    if args.steps < 1:
+        raise ConfigError("--steps", args.steps, "must be ≥ 1")
+    if args.grid_levels is not None and not (1 <= args.grid_levels <= 16):
+        raise ConfigError("--grid-levels", args.grid_levels, "must be from 1 to 16")
+    res = polydisperse(args.n, args.steps, grid_levels=args.grid_levels)
+    print(report(res))
+    if args.json:
+        write_json(args.json, res)
+    return 0
+
+
 def _accuracy(args) -> int:
     from .accuracy import accuracy, plot, report
     from .throughput import write_json
@@ -53,6 +69,13 @@ def add_subcommand(sub) -> None:
     t.add_argument("--precision", choices=["f64", "f32"], default="f64")
     t.add_argument("--json", help="write the figures to this JSON file")
     t.set_defaults(func=_throughput)
+    p = bs.add_parser("polydisperse", help="settling bed with radii over a factor 10 against a monodisperse one")
+    p.add_argument("--n", type=int, default=100_000, help="balls in each bed (default 100 000)")
+    p.add_argument("--steps", type=int, default=200, help="time steps per bed (default 200)")
+    p.add_argument("--grid-levels", type=int, help="force the broad-phase grid levels of the polydisperse bed "
+                   "(1: single-level grid; default: one per factor 2 of radius)")
+    p.add_argument("--json", help="write the figures to this JSON file")
+    p.set_defaults(func=_polydisperse)
     a = bs.add_parser("accuracy", help="run time against error over time-step safety factor and precision")
     a.add_argument("--json")
     a.add_argument("--png", help="write the error-against-time plot here")
