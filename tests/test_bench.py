@@ -35,13 +35,23 @@ def test_accuracy_benchmark_at_the_default_step(tmp_path):
     """At the default 0.2 of the critical step the Hertz peak force is within 0.5 % and the
     restitution within 1 % (the accuracy benchmark's criterion for the default)."""
     from app.bench.accuracy import accuracy, plot
-    res = accuracy(safeties=(0.05, 0.2), precisions=("f64",))
+    res = accuracy(safeties=(0.05, 0.2), precisions=("f64",), packing=False)
     by = {r["safety"]: r for r in res["rows"]}
     assert by[0.2]["test1_peak_force_error"] < 0.005 and by[0.2]["test3_restitution_error"] < 0.01
     assert by[0.05]["test3_restitution_error"] < by[0.2]["test3_restitution_error"]
     assert res["recommended_safety"] == 0.2
     plot(res, str(tmp_path / "acc.png"))
     assert (tmp_path / "acc.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_packing_accuracy_converges_to_the_reference_run():
+    """A settled polydisperse bed under a sudden load: at the default 0.2 of the critical
+    step the positions stay within 1e-3 of a radius and the peak contact force within 1 %
+    of a run at 0.01 (measured 1.9e-5 and 0.04 % on 300 balls), and 0.05 is closer still."""
+    from app.bench.packing_accuracy import packing_accuracy
+    rows = {r["safety"]: r for r in packing_accuracy((0.05, 0.2), ("f64",), n=120)}
+    assert rows[0.2]["packing_position_error"] < 1e-3 and rows[0.2]["packing_force_error"] < 0.01
+    assert rows[0.05]["packing_position_error"] < rows[0.2]["packing_position_error"]
 
 
 def test_polydisperse_benchmark_writes_its_figures(tmp_path):

@@ -50,8 +50,10 @@ def test_scene_tree_and_recording_of_a_live_run(tmp_path):
         assert s.wait_state("running", 120)
         v.start_recording()
         t0 = time.perf_counter()
-        while not (v.frame is not None and any(len(b.force) for b in v.frame.chains)):
-            assert time.perf_counter() - t0 < 90, "no contacts yet"
+        # wait for a forming bed (100 chain segments), not the first bounce, so the paused
+        # frame has contacts however slowly a loaded machine runs the pour
+        while not (v.frame is not None and sum(len(b.force) for b in v.frame.chains) >= 100):
+            assert time.perf_counter() - t0 < 120, "no bed of contacts yet"
             time.sleep(0.1)
         time.sleep(max(0.0, 2.0 - (time.perf_counter() - t0)))
         s.pause().result(30)

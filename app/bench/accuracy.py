@@ -1,8 +1,9 @@
 """``mastic bench accuracy``: run time against error as the time step and precision vary.
 
 Chung & Ooi test 1 (glass spheres at ±10 m/s: Hertz peak force) and test 3 (Al oxide on a
-rigid plane at 3.9 m/s, e = 0.5: recovered restitution) are run at several fractions of
-the critical time step in f64 and f32. The recommended safety factor is the largest one
+rigid plane at 3.9 m/s, e = 0.5: recovered restitution), and a settled polydisperse packing
+under a sudden load against a reference run at 0.01 of the critical step
+(``packing_accuracy``), are run at several fractions of the critical time step in f64 and f32. The recommended safety factor is the largest one
 for which it and every smaller one keep the Hertz peak-force error under 0.5 % and the
 restitution error under 1 % in f64.
 """
@@ -65,7 +66,9 @@ def _test3(safety, precision):
     return abs(sim.ball_vector(0, "velocity")[2] / v / e - 1), wall, sim.step_count
 
 
-def accuracy(safeties=SAFETIES, precisions=("f64", "f32")) -> dict:
+def accuracy(safeties=SAFETIES, precisions=("f64", "f32"), packing: bool = True) -> dict:
+    """Rows per precision and safety factor: Chung & Ooi tests 1 and 3 and (``packing``) the
+    settled polydisperse packing of ``packing_accuracy``."""
     rows = []
     for precision in precisions:
         for s in safeties:
@@ -74,6 +77,10 @@ def accuracy(safeties=SAFETIES, precisions=("f64", "f32")) -> dict:
             rows.append({"precision": precision, "safety": s, "test1_peak_force_error": e1, "test1_wall_time": w1,
                          "test1_steps": n1, "test3_restitution_error": e3, "test3_wall_time": w3,
                          "test3_steps": n3})
+    if packing:
+        from .packing_accuracy import packing_accuracy
+        for row, extra in zip(rows, packing_accuracy(safeties, precisions)):
+            row.update(extra)
     best = None
     for r in sorted((r for r in rows if r["precision"] == "f64"), key=lambda r: r["safety"]):
         if r["test1_peak_force_error"] < LIMIT and r["test3_restitution_error"] < LIMIT_RESTITUTION:
@@ -85,10 +92,17 @@ def accuracy(safeties=SAFETIES, precisions=("f64", "f32")) -> dict:
 
 
 def report(res: dict) -> str:
-    lines = [f"{'prec':>4} {'safety':>6} {'test 1 peak F err':>17} {'steps':>6} {'test 3 e err':>12} {'steps':>6}"]
+    packing = any("packing_position_error" in r for r in res["rows"])
+    head = f"{'prec':>4} {'safety':>6} {'test 1 peak F err':>17} {'steps':>6} {'test 3 e err':>12} {'steps':>6}"
+    if packing:
+        head += f" {'packing x err/r':>15} {'packing F err':>13}"
+    lines = [head]
     for r in res["rows"]:
-        lines.append(f"{r['precision']:>4} {r['safety']:>6.2f} {r['test1_peak_force_error'] * 100:>16.3f}% "
-                     f"{r['test1_steps']:>6} {r['test3_restitution_error'] * 100:>11.3f}% {r['test3_steps']:>6}")
+        line = (f"{r['precision']:>4} {r['safety']:>6.2f} {r['test1_peak_force_error'] * 100:>16.3f}% "
+                f"{r['test1_steps']:>6} {r['test3_restitution_error'] * 100:>11.3f}% {r['test3_steps']:>6}")
+        if packing:
+            line += f" {r['packing_position_error']:>15.2e} {r['packing_force_error'] * 100:>12.3f}%"
+        lines.append(line)
     lines.append(f"recommended safety factor (f64; peak force error < {res['limit'] * 100:.1f} %, restitution "
                  f"error < {res['limit_restitution'] * 100:.0f} % up to it): {res['recommended_safety']}")
     return "\n".join(lines)
@@ -104,8 +118,11 @@ def plot(res: dict, path: str) -> None:
         rows = [r for r in res["rows"] if r["precision"] == prec]
         if not rows:
             continue
-        for key, wall, label in (("test1_peak_force_error", "test1_wall_time", "test 1 peak force"),
-                                 ("test3_restitution_error", "test3_wall_time", "test 3 restitution")):
+        cases = [("test1_peak_force_error", "test1_wall_time", "test 1 peak force"),
+                 ("test3_restitution_error", "test3_wall_time", "test 3 restitution")]
+        if "packing_force_error" in rows[0]:
+            cases.append(("packing_force_error", "packing_wall_time", "packing peak force"))
+        for key, wall, label in cases:
             ax.loglog([r[wall] for r in rows], [max(r[key], 1e-9) for r in rows], style, label=f"{label} ({prec})")
             for r in rows:
                 ax.annotate(f"{r['safety']:g}", (r[wall], max(r[key], 1e-9)), fontsize=7)
