@@ -111,6 +111,7 @@ def test_breaking_viscous_bonded_packing_balances_its_books():
     assert abs(en["total"]) < 0.01 * lost
 
 
+@pytest.mark.slow      # the checkpoint mechanism is in the default run (test_checkpoint)
 def test_resume_with_bonds_is_bit_identical(tmp_path):
     """Bond state (forces, moments, Burgers variables, break status) survives a checkpoint."""
     def make():

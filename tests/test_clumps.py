@@ -251,6 +251,7 @@ def test_random_orientations_are_uniform():
     assert np.all(np.abs((axis ** 2).mean(axis=0) - 1 / 3) < 0.3 * tol)
 
 
+@pytest.mark.slow      # the checkpoint mechanism is in the default run (test_checkpoint)
 def test_clumps_resume_bit_identical_from_a_checkpoint(tmp_path, polyhedron):
     """Clump positions, orientations and momenta resume exactly from a checkpoint."""
     def scene():
