@@ -28,6 +28,7 @@ class Template:
     vertices: np.ndarray
     faces: np.ndarray
     name: str = ""
+    true_shape: bool = True     # the mesh is the shape (False: the spheres are the shape)
 
     @property
     def n_spheres(self) -> int:
@@ -37,6 +38,14 @@ class Template:
     def bounding_radius(self) -> float:
         """Radius (m) of the sphere about the centroid that holds every member."""
         return float(np.max(np.linalg.norm(self.centres, axis=1) + self.radii))
+
+    @property
+    def shape_radius(self) -> float:
+        """Radius (m) of the sphere about the centroid that holds the true shape."""
+        reach = self.bounding_radius
+        if self.true_shape and len(self.vertices):
+            reach = max(reach, float(np.max(np.linalg.norm(self.vertices, axis=1))))
+        return reach
 
 
 def as_template(obj, key: str = "clumps.template") -> Template:
@@ -62,10 +71,20 @@ def as_template(obj, key: str = "clumps.template") -> Template:
         raise ConfigError(key, [volume, *moments.tolist()], "volume and principal moments must be > 0")
     verts = np.asarray(getattr(obj, "vertices", np.zeros((0, 3))), float).reshape(-1, 3)
     faces = np.asarray(getattr(obj, "faces", np.zeros((0, 3))), np.int64).reshape(-1, 3)
+    true_shape = bool(getattr(obj, "true_shape", True)) and len(faces) > 0
     if len(faces) == 0:
         verts, faces = _spheres_mesh(centres, radii)
     name = str(getattr(obj, "name", "") or getattr(obj, "source", ""))
-    return Template(centres, radii, volume, moments, verts, faces, name)
+    return Template(centres, radii, volume, moments, verts, faces, name, true_shape)
+
+
+def inside_function(template: Template):
+    """points (K,3) in the template frame (m) → bool mask of the points inside its true
+    shape (convex hull planes for a convex mesh, exact signed distance otherwise)."""
+    import trimesh
+    from shapes import depth_function
+    depth = depth_function(trimesh.Trimesh(vertices=template.vertices, faces=template.faces, process=False))
+    return lambda points: depth(points) > 0.0
 
 
 def template_from_spheres(centres, radii, name: str = "", n_lines: int = 256) -> Template:
@@ -83,7 +102,8 @@ def template_from_spheres(centres, radii, name: str = "", n_lines: int = 256) ->
         axes[:, 2] = -axes[:, 2]
     local = (centres - props.centroid) @ axes
     verts, faces = _spheres_mesh(local, radii)
-    return Template(local, radii, float(props.volume), np.asarray(props.principal_moments, float), verts, faces, name)
+    return Template(local, radii, float(props.volume), np.asarray(props.principal_moments, float), verts, faces, name,
+                    true_shape=False)
 
 
 def _spheres_mesh(centres, radii, subdivisions: int = 2):

@@ -94,8 +94,12 @@ def region_from_config(d: dict, where: str) -> Region:
 
 
 def porosity(region: Region, position: np.ndarray, radius: np.ndarray, samples: int = 400_000,
-             seed: int = 12345) -> float:
-    """Void fraction (-) of ``region`` from about ``samples`` jittered lattice points."""
+             seed: int = 12345, solids=()) -> float:
+    """Void fraction (-) of ``region`` from about ``samples`` jittered lattice points.
+
+    The solid is the union of the balls (centres, radii in m) and of ``solids``: (centre (m),
+    bounding radius (m), inside(points) → bool mask) for bodies of other shapes (clumps
+    counted by their true shape)."""
     lo, hi = region.bounds()
     vol_box = float(np.prod(hi - lo))
     h = (vol_box / samples) ** (1.0 / 3.0)
@@ -103,15 +107,23 @@ def porosity(region: Region, position: np.ndarray, radius: np.ndarray, samples: 
     pts = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
     pts += np.random.default_rng(seed).random(pts.shape) * h
     pts = pts[region.contains(pts)]
-    if len(pts) == 0 or len(radius) == 0:
+    if len(pts) == 0:
         return 1.0
+    covered = np.zeros(len(pts), bool)
+    if solids:
+        tree = cKDTree(pts)
+        for centre, reach, inside in solids:
+            idx = np.asarray(tree.query_ball_point(centre, reach), int)
+            if len(idx):
+                covered[idx[inside(pts[idx])]] = True
+    if len(radius) == 0:
+        return 1.0 - covered.mean()
     rmax = float(radius.max())
     near = (np.all(position + radius[:, None] >= lo - rmax, axis=1)
             & np.all(position - radius[:, None] <= hi + rmax, axis=1))
     c, r = position[near], radius[near]
     if len(c) == 0:
-        return 1.0
-    covered = np.zeros(len(pts), bool)
+        return 1.0 - covered.mean()
     pairs = cKDTree(pts).sparse_distance_matrix(cKDTree(c), rmax, output_type="ndarray")
     hit = pairs["v"] < r[pairs["j"]]
     covered[pairs["i"][hit]] = True

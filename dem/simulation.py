@@ -375,8 +375,9 @@ class Simulation:
     def measure(self, region: str | Region, samples: int = 400_000) -> dict:
         """Porosity (-), coordination number (-) and Love–Weber stress (Pa, tension +) in a region.
 
-        Porosity counts the space outside all balls (clump members included); the
-        coordination number and the stress treat each clump as one particle."""
+        Porosity counts the space outside all balls and clumps (a clump by its true shape
+        when its template has one); the coordination number and the stress treat each
+        clump as one particle."""
         reg = self.regions[region] if isinstance(region, str) else region
         b = self.engine.ball_arrays()
         c = self.engine.contacts()
@@ -396,8 +397,29 @@ class Simulation:
             cn = coordination_number(reg, body_pos, {"i": pairs[:, 0], "j": pairs[:, 1]}, free_or_clump)
         else:
             cn = coordination_number(reg, body_pos, c)
-        return {"porosity": porosity(reg, b["position"], b["radius"], samples),
+        return {"porosity": self._porosity(reg, b, samples),
                 "coordination_number": cn, "stress": stress(reg, body_pos, c)}
+
+    def _porosity(self, reg: Region, b: dict, samples: int) -> float:
+        """Void fraction of a region: clumps whose template has a true shape count by that
+        shape, other clumps by their member spheres, free balls as spheres."""
+        cs = self.model.clumps
+        true = [t.true_shape for t in cs.templates]
+        if not cs.count or not any(true):
+            return porosity(reg, b["position"], b["radius"], samples)
+        from .clumps import inside_function, quaternion_matrix
+        if not hasattr(self, "_inside"):
+            self._inside = {k: inside_function(t) for k, t in enumerate(cs.templates) if true[k]}
+        ca = self.engine.clump_arrays()
+        shaped = np.array([true[t] for t in cs.template])
+        keep = ~((cs.ball_clump >= 0) & shaped[np.maximum(cs.ball_clump, 0)])
+        solids = []
+        for k in np.flatnonzero(shaped):
+            R, x, s = quaternion_matrix(ca["orientation"][k]), ca["position"][k], float(cs.scale[k])
+            inside = self._inside[int(cs.template[k])]
+            solids.append((x, cs.templates[cs.template[k]].shape_radius * s,
+                           lambda p, R=R, x=x, s=s, inside=inside: inside(((p - x) @ R) / s)))
+        return porosity(reg, b["position"][keep], b["radius"][keep], samples, solids=solids)
 
     # ---- checkpoints -------------------------------------------------------------------
     def fingerprint(self) -> str:

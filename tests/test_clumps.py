@@ -394,3 +394,23 @@ def test_parallel_bond_joins_two_clumps_and_stretches_as_analysed():
     c = sim.engine.clump_arrays()
     assert abs(c["velocity"][:, 0].sum()) < 1e-12 * v
     assert sim.bond_figures()["intact"] == 1
+
+
+def test_porosity_counts_clumps_by_their_true_shape(polyhedron):
+    """A rotated, scaled polyhedral clump and a sphere-made clump in a box: the solid
+    fraction measured is ρ_true = (s³ V_true + V_spheres) / V_box within 1 % (1.6 M sample
+    points), where counting the polyhedron's member spheres instead would miss ~30 %."""
+    from dem import Region
+    pair = template_from_spheres([[-0.002, 0, 0], [0.002, 0, 0]], [0.003, 0.003])
+    b = SceneBuilder()
+    b.add_material(rock())
+    b.add_clump(polyhedron, [0.0, 0.0, 0.0], orientation="random", seed=5, scale=1.3)
+    b.add_clump(pair, [0.02, 0.0, 0.0], orientation="random", seed=6)
+    sim = Simulation(b.finalize(), Settings(gravity=(0, 0, 0), dt=1e-6))
+    box = Region.box([-0.012, -0.012, -0.012], [0.03, 0.012, 0.012])
+    solid = 1.0 - sim.measure(box, samples=1_600_000)["porosity"]
+    v_box = 0.042 * 0.024 * 0.024
+    expected = (1.3 ** 3 * polyhedron.volume + pair.volume) / v_box
+    assert solid == pytest.approx(expected, rel=0.01)
+    members = polyhedron.report.union_volume * 1.3 ** 3 + pair.volume
+    assert members / v_box < 0.9 * expected
