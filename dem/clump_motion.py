@@ -10,20 +10,25 @@ Members never touch each other: the broad phase leaves pairs of one clump out.
 import taichi as ti
 
 from .forces import E_BODY, E_LOCAL
-from .rigid import free_rotation, quat_matrix
+from .rigid import free_rotation, quat_matrix, world_angular_velocity
 
 
 class ClumpKernels:
     """Mixin of an engine (``@ti.data_oriented``); used only when the scene has clumps."""
 
     @ti.func
-    def _place_members(self, c, x, v, w, R):
+    def _place_members(self, c, x, v, w, R, vp, wp):
+        """Members of clump c rigidly at x + R·offset with velocity v + ω × r; in viscous
+        scenes also their end-of-step velocities (vp, wp) for the dashpots."""
         for s in range(self.clump_first[c], self.clump_first[c + 1]):
             k = self.slot_of[s]
             r = R @ self.member_offset[k]
             self.pos[k] = x + r
             self.vel[k] = v + w.cross(r)
             self.omega[k] = w
+            if ti.static(self.features.viscous):
+                self.vel_pred[k] = vp + wp.cross(r)
+                self.omega_pred[k] = wp
 
     @ti.func
     def _clump_kick_drift(self, dt):
@@ -39,21 +44,19 @@ class ClumpKernels:
             x = self.clump_pos[c] + dt * v
             q = free_rotation(self.clump_quat[c], L, inv_i, dt)
             R = quat_matrix(q)
-            w = R @ (inv_i * (R.transpose() @ L))
+            w = world_angular_velocity(q, L, inv_i)
             self.clump_pos[c] = x
             self.clump_vel[c] = v
             self.clump_quat[c] = q
             self.clump_L[c] = L
             self.clump_omega[c] = w
-            self._place_members(c, x, v, w, R)
+            # dashpots see the velocity predicted for the end of the step
+            vp = v
+            wp = w
             if ti.static(self.features.viscous):
-                # dashpots see the velocity predicted for the end of the step
                 vp = v + 0.5 * dt * F * inv_m
-                wp = R @ (inv_i * (R.transpose() @ (L + 0.5 * dt * T)))
-                for s in range(self.clump_first[c], self.clump_first[c + 1]):
-                    k = self.slot_of[s]
-                    self.vel_pred[k] = vp + wp.cross(R @ self.member_offset[k])
-                    self.omega_pred[k] = wp
+                wp = world_angular_velocity(q, L + 0.5 * dt * T, inv_i)
+            self._place_members(c, x, v, w, R, vp, wp)
             body = self.clump_mass[c] * g
             self.clump_force[c] = body
             self.clump_torque[c] = ti.Vector([0.0, 0.0, 0.0])
@@ -92,9 +95,7 @@ class ClumpKernels:
             self.clump_torque[c] = T
             v = v + 0.5 * dt * F * self.clump_inv_mass[c]
             L = self.clump_L[c] + 0.5 * dt * T
-            q = self.clump_quat[c]
-            R = quat_matrix(q)
-            w = R @ (self.clump_inv_inertia[c] * (R.transpose() @ L))
+            w = world_angular_velocity(self.clump_quat[c], L, self.clump_inv_inertia[c])
             self.clump_vel[c] = v
             self.clump_L[c] = L
             self.clump_omega[c] = w

@@ -123,6 +123,7 @@ class Simulation:
             self.dt = 1e-4 if s.dt == "auto" else self.dt
         self._energy0 = None
         self._reads: dict = {}
+        self._inside = None
         self.history = History([parse(r, self) for r in record], every)
         if not (int(every) >= 1):
             raise ConfigError("history.every", every, "must be an integer ≥ 1 (steps)")
@@ -389,7 +390,8 @@ class Simulation:
             n = self.model.n_balls
             owner = self.model.clumps.ball_clump
             body = np.where(owner >= 0, n + owner, np.arange(n))
-            body_pos = np.concatenate([b["position"], self.engine.clump_arrays()["position"]])
+            ca = self.engine.clump_arrays()
+            body_pos = np.concatenate([b["position"], ca["position"]])
             c["i"] = body[c["i"]]
             c["j"] = np.where(c["j"] >= 0, body[np.maximum(c["j"], 0)], c["j"])
             free_or_clump = np.concatenate([owner < 0, np.ones(self.model.n_clumps, bool)])
@@ -397,10 +399,10 @@ class Simulation:
             cn = coordination_number(reg, body_pos, {"i": pairs[:, 0], "j": pairs[:, 1]}, free_or_clump)
         else:
             cn = coordination_number(reg, body_pos, c)
-        return {"porosity": self._porosity(reg, b, samples),
+        return {"porosity": self._porosity(reg, b, samples, ca if self.model.n_clumps else None),
                 "coordination_number": cn, "stress": stress(reg, body_pos, c)}
 
-    def _porosity(self, reg: Region, b: dict, samples: int) -> float:
+    def _porosity(self, reg: Region, b: dict, samples: int, ca: dict | None) -> float:
         """Void fraction of a region: clumps whose template has a true shape count by that
         shape, other clumps by their member spheres, free balls as spheres."""
         cs = self.model.clumps
@@ -408,9 +410,8 @@ class Simulation:
         if not cs.count or not any(true):
             return porosity(reg, b["position"], b["radius"], samples)
         from .clumps import inside_function, quaternion_matrix
-        if not hasattr(self, "_inside"):
+        if self._inside is None:       # built on first use: a mesh depth function per template
             self._inside = {k: inside_function(t) for k, t in enumerate(cs.templates) if true[k]}
-        ca = self.engine.clump_arrays()
         shaped = np.array([true[t] for t in cs.template])
         keep = ~((cs.ball_clump >= 0) & shaped[np.maximum(cs.ball_clump, 0)])
         solids = []
