@@ -53,6 +53,8 @@ def test_snapshots_arrive_at_the_configured_rate():
         assert _rate_between(v, t0, t1) == pytest.approx(5.0, rel=0.25)
         steps = [k for _, k in v.received]
         assert steps == sorted(steps) and steps[-1] > steps[0]
+        # paused, no snapshot follows, so the mailbox empties even on a loaded machine
+        s.pause().result(30)
         assert v.wait_drawn(timeout=10)
         assert v.frames_drawn >= 10
         assert v.frame is not None and len(v.frame.balls) == 300
