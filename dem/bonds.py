@@ -54,7 +54,8 @@ def allocate(e, model, caps, real) -> None:
     for name in ("bond_force", "bond_moment", "bond_where"):
         setattr(e, name, vec.field(shape=nb))
     e.pair_link = ti.field(ti.i32, caps.pairs if f.bond_links else 1)
-    e.bond_energy_acc = ti.field(real, 2)
+    # per bond, so two threads never add into the same place; totals are the column sums
+    e.bond_energy_acc = ti.Vector.field(2, real, nb if f.energy else 1)
 
 
 def upload(e, model, load) -> None:
@@ -202,8 +203,8 @@ class BondKernels:
                 ti.atomic_add(self.torque[ia], (arm_a * n).cross(force) + moment)
                 ti.atomic_add(self.torque[ib], (arm_b * n).cross(force) - moment)
                 if ti.static(self.features.energy):
-                    self.bond_energy_acc[B_BURGERS] += e_diss
-                    self.bond_energy_acc[B_BREAK] += e_break
+                    self.bond_energy_acc[b][B_BURGERS] += e_diss
+                    self.bond_energy_acc[b][B_BREAK] += e_break
 
     @ti.func
     def _burgers(self, b, par, n, vn, vt, twist, dt):

@@ -301,7 +301,7 @@ class BroadphaseKernels:
                 slot = ti.atomic_add(self.tcount[j], 1)
                 self.tpairs[self.trow_start[j] + slot] = k
         self.n_pairs[None] = total
-        self.max_disp2[None] = 0.0
+        self.rebuild_flag[None] = 0
 
     @ti.kernel
     def _mesh_candidates(self, skin: ti.template()) -> ti.i32:

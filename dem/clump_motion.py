@@ -61,7 +61,7 @@ class ClumpKernels:
             self.clump_force[c] = body
             self.clump_torque[c] = ti.Vector([0.0, 0.0, 0.0])
             if ti.static(self.features.energy):
-                self.energy_acc[E_BODY] += body.dot(v) * dt
+                self.energy_acc[self.slot_of[self.clump_first[c]]][E_BODY] += body.dot(v) * dt
 
     @ti.func
     def _clump_gather(self, c):
@@ -90,7 +90,7 @@ class ClumpKernels:
                 F += Fd
                 T += Td
                 if ti.static(self.features.energy):
-                    self.energy_acc[E_LOCAL] += -(Fd.dot(v) + Td.dot(w)) * dt
+                    self.energy_acc[self.slot_of[self.clump_first[c]]][E_LOCAL] += -(Fd.dot(v) + Td.dot(w)) * dt
             self.clump_force[c] = F
             self.clump_torque[c] = T
             v = v + 0.5 * dt * F * self.clump_inv_mass[c]

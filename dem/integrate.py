@@ -34,7 +34,7 @@ class IntegratorKernels:
                 self.force[i] = body
                 self.torque[i] = ti.Vector([0.0, 0.0, 0.0])
                 if ti.static(self.features.energy):
-                    self.energy_acc[E_BODY] += body.dot(v) * dt
+                    self.energy_acc[i][E_BODY] += body.dot(v) * dt
             else:
                 # a clump member: its clump moves it and carries gravity
                 self.force[i] = ti.Vector([0.0, 0.0, 0.0])
@@ -54,9 +54,6 @@ class IntegratorKernels:
     def _move_walls(self, dt):
         ti.loop_config(serialize=True)
         for _ in range(1):
-            for w in range(self.n_walls):
-                self.wall_force[w] = ti.Vector([0.0, 0.0, 0.0])
-                self.wall_moment[w] = ti.Vector([0.0, 0.0, 0.0])
             for p in range(self.features.planes):
                 self.plane_point[p] += dt * self.plane_velocity[p]
             for c in range(self.features.cylinders):
@@ -67,12 +64,24 @@ class IntegratorKernels:
 
     @ti.func
     def _final_kick(self, dt, alpha):
+        # a ball that moved farther than thr since the last rebuild may have met a partner
+        # the list lacks: 2 d > skin, or (mesh walls) d + the mesh's travel > skin
+        thr = 0.5 * self.skin
+        if ti.static(self.features.meshes > 0):
+            for m in ti.static(range(self.features.meshes)):
+                thr = ti.min(thr, self.skin - (self.mesh_disp[m] - self.mesh_disp_ref[m]).norm())
+        if thr <= 0.0:
+            self.rebuild_flag[None] = 1
+        thr2 = thr * thr
         ti.loop_config(serialize=self.serial)
         for i in range(self.n_balls):
+            # the ball's side of the pairs where it is the partner joins its force here, in
+            # the same pass as its kick (one loop over the balls less per step)
+            f_j, t_j = self._partner_side(i)
+            F = self.force[i] + f_j
+            T = self.torque[i] + t_j
             if self._is_free(i):
                 v = self.vel[i]
-                F = self.force[i]
-                T = self.torque[i]
                 if ti.static(self.features.local_damping):
                     # PFC local damping: a force −α|F| sign(v) per component, same for moments
                     w = self.omega[i]
@@ -80,39 +89,29 @@ class IntegratorKernels:
                     Td = -alpha * ti.abs(T) * ti.math.sign(w)
                     F += Fd
                     T += Td
-                    self.force[i] = F
-                    self.torque[i] = T
                     if ti.static(self.features.energy):
-                        self.energy_acc[E_LOCAL] += -(Fd.dot(v) + Td.dot(w)) * dt
+                        self.energy_acc[i][E_LOCAL] += -(Fd.dot(v) + Td.dot(w)) * dt
                 self.vel[i] = v + 0.5 * dt * F * self.inv_mass[i]
                 self.omega[i] += 0.5 * dt * T * self.inv_inertia[i]
-            ti.atomic_max(self.max_disp2[None], (self.pos[i] - self.ref_pos[i]).norm_sqr())
+            self.force[i] = F
+            self.torque[i] = T
+            if (self.pos[i] - self.ref_pos[i]).norm_sqr() > thr2:
+                # a plain store of the same value by any thread, rarely taken: no atomic
+                # on one shared address per ball, which two threads fight over
+                self.rebuild_flag[None] = 1
         if ti.static(self.features.clumps):
             self._clump_final_kick(dt, alpha)
-
-    @ti.func
-    def _needs_rebuild(self, skin):
-        flag = 0
-        d = ti.sqrt(self.max_disp2[None])
-        if 2.0 * d > skin:
-            flag = 1
-        if ti.static(self.features.meshes > 0):
-            for m in ti.static(range(self.features.meshes)):
-                if d + (self.mesh_disp[m] - self.mesh_disp_ref[m]).norm() > skin:
-                    flag = 1
-        return flag
 
     @ti.kernel
     def step(self, dt: float, alpha: float) -> ti.i32:
         """Advance by ``dt`` (s) with local damping ``alpha``; 1 if the list needs a rebuild."""
         self._kick_drift(dt)
         self._move_walls(dt)
-        self._pair_forces(dt)
+        self._contact_forces(dt)
         if ti.static(self.features.bonds):
             self._bond_forces(dt)
-        self._wall_forces(dt)
         self._final_kick(dt, alpha)
-        return self._needs_rebuild(self.skin)
+        return self.rebuild_flag[None]
 
     @ti.kernel
     def prime_forces(self):
@@ -130,9 +129,9 @@ class IntegratorKernels:
         if ti.static(self.features.clumps):
             self._clump_prime_start()
         self._move_walls(0.0)
-        self._pair_forces(0.0)
+        self._contact_forces(0.0)
         if ti.static(self.features.bonds):
             self._bond_forces(0.0)
-        self._wall_forces(0.0)
+        self._gather_partner_sides()
         if ti.static(self.features.clumps):
             self._clump_prime_end()

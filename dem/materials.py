@@ -98,7 +98,21 @@ class PairLaw:
     eta_t: float = 0.0       # dimensionless shear dashpot coefficient
 
     # column order of the table uploaded to the engine
-    COLUMNS = ("model", "kn", "ks", "e_star", "g_star", "friction", "eta", "rolling_friction", "eta_t")
+    COLUMNS = ("model", "kn", "ks", "e_star", "g_star", "friction", "eta", "rolling_friction", "eta_t",
+               "eta_t_normal")
+
+    @property
+    def eta_t_normal(self) -> float:
+        """ηt √(kt/kn): the shear dashpot coefficient referred to √(m* kn), since the ratio
+        of shear to normal stiffness is fixed by the law (Hertz–Mindlin 4G*/E*, linear
+        ks/kn); the force pass then takes one square root for both dashpots."""
+        if self.model == MODEL_HERTZ:
+            num, den = 4.0 * self.g_star, self.e_star
+        else:
+            num, den = self.ks, self.kn
+        if not (den > 0.0 and num >= 0.0):
+            return 0.0
+        return self.eta_t * math.sqrt(num / den)
 
     def row(self) -> list[float]:
         return [float(getattr(self, c)) for c in self.COLUMNS]

@@ -35,6 +35,11 @@ class Features:
     burgers: bool = False
 
     @property
+    def walls(self) -> bool:
+        """Any wall of any kind."""
+        return self.planes + self.cylinders + self.meshes > 0
+
+    @property
     def bond_links(self) -> bool:
         """Links that replace the ordinary contact of their pair while intact."""
         return self.contact_bonds or self.burgers

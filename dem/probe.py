@@ -29,6 +29,27 @@ class ProbeKernels:
         return e
 
     @ti.kernel
+    def compute_wall_totals(self):
+        """Fill ``wall_force`` (N) and ``wall_moment`` (N·m, about each wall's reference
+        point) from the ball–wall entries of the last force pass. Kept out of the force
+        pass: two threads adding into the same few walls cost about a tenth of a step."""
+        ti.loop_config(serialize=True)
+        for _ in range(1):
+            zero = ti.Vector([0.0, 0.0, 0.0])
+            for g in range(self.n_walls):
+                self.wall_force[g] = zero
+                self.wall_moment[g] = zero
+            for i in range(self.n_balls):
+                for k in range(self.wrow_start[i], self.wrow_start[i + 1]):
+                    g = self.went_wall[k]
+                    f = self.went_force[k]
+                    m = zero
+                    if ti.static(self.features.rolling):
+                        m = self.went_mr[k]
+                    self.wall_force[g] -= f
+                    self.wall_moment[g] -= (self.pos[i] + self.went_branch[k] - self.wall_reference(g)).cross(f) + m
+
+    @ti.kernel
     def compute_contact_stats(self):
         """Fill ``stats``: contact counts, max overlap (m), max normal force (N), max overlap
         over radius and the strain energy (J) of the current contacts. Kept out of the force

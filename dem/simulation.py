@@ -285,6 +285,8 @@ class Simulation:
 
     def wall_vector(self, g: int, what: str) -> np.ndarray:
         e, w = self.engine, self.model.walls
+        if what in ("force", "moment"):
+            self._read("wall_totals", e.compute_wall_totals)
         if what == "force":
             return np.array(e.wall_force[g], float)
         if what == "moment":
@@ -330,14 +332,14 @@ class Simulation:
         friction, Burgers dashpots and sliders (``burgers``) and the strain released by bonds
         that broke (``bond_break``); total = kinetic + strain + dissipated − work done, minus
         its initial value (zero when conserved)."""
-        acc = self._read("acc", self.engine.energy_acc.to_numpy)
+        acc = self._read("acc", lambda: self.engine.energy_acc.to_numpy().sum(axis=0))
         ke = float(self._read("ke", self.engine.kinetic_energy))
         strain = float(self._stats()["strain"])
         out = {"kinetic": ke, "strain": strain, "body": float(acc[0]), "boundary": float(acc[1]),
                "damping": float(acc[2] + acc[3]), "local_damping": float(acc[3]), "friction": float(acc[4]),
                "bond_strain": 0.0, "burgers": 0.0, "bond_break": 0.0}
         if self.model.features.bonds:
-            bacc = self._read("bacc", self.engine.bond_energy_acc.to_numpy)
+            bacc = self._read("bacc", lambda: self.engine.bond_energy_acc.to_numpy().sum(axis=0))
             out["bond_strain"] = float(self._read("bstrain", self.engine.bond_strain_energy))
             out["strain"] += out["bond_strain"]
             out["burgers"], out["bond_break"] = float(bacc[0]), float(bacc[1])
@@ -463,6 +465,7 @@ class Simulation:
                                        triangles=max(caps.triangles, int(data["tri_cand"].shape[1])))
             self.engine = self._new_engine(caps)
         self.engine.restore(data)
+        self._reads.clear()
         self.step_count = int(data["meta_step"])
         self.time = float(data["meta_time"])
         self.dt = float(data["meta_dt"])

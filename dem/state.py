@@ -25,14 +25,14 @@ class Capacities:
 
 
 # fields saved in a snapshot: name -> (is per-pair table, count attribute)
-_BALL_FIELDS = ["pos", "vel", "omega", "force", "torque", "ref_pos"]
+_BALL_FIELDS = ["pos", "vel", "omega", "force", "torque", "ref_pos", "energy_acc"]
 _BALL_STATIC = ["radius", "mass", "inv_mass", "inv_inertia", "material", "ball_id", "slot_of", "body_force",
                 "ball_clump", "member_offset"]
 _CLUMP_FIELDS = ["clump_pos", "clump_vel", "clump_quat", "clump_L", "clump_omega", "clump_force", "clump_torque"]
 _PAIR_FIELDS = ["nbr", "pair_xi", "pair_mr", "pair_force", "tpairs"]
 _WALL_ENTRY_FIELDS = ["went_wall", "went_xi", "went_mr", "went_force", "went_branch"]
 _SMALL_FIELDS = ["plane_point", "plane_velocity", "cyl_point", "cyl_velocity", "cyl_spin", "cyl_angle",
-                 "mesh_disp", "mesh_velocity", "mesh_disp_ref", "wall_force", "wall_moment", "energy_acc"]
+                 "mesh_disp", "mesh_velocity", "mesh_disp_ref", "wall_force", "wall_moment"]
 
 
 def allocate(e, model, caps: Capacities, real) -> None:
@@ -44,11 +44,8 @@ def allocate(e, model, caps: Capacities, real) -> None:
     e.n_balls = model.n_balls
     e.caps = caps
     # static per ball
-    e.radius = ti.field(real, n)
     e.inv_mass = ti.field(real, n)
-    e.mass = ti.field(real, n)
     e.inv_inertia = ti.field(real, n)
-    e.material = ti.field(ti.i32, n)
     # storage order: balls are kept in cell order; ball_id[slot] is the scene index
     e.ball_id = ti.field(ti.i32, n)
     e.slot_of = ti.field(ti.i32, n)
@@ -57,12 +54,24 @@ def allocate(e, model, caps: Capacities, real) -> None:
     e.tmp_real = ti.field(real, n)
     e.tmp_int = ti.field(ti.i32, n)
     # dynamic per ball
-    for name in _BALL_FIELDS:
+    # what a contact reads of its partner ball sits in one record per ball (array of
+    # structures): a partner costs one or two cache lines, not one line per field, and the
+    # few address streams of a row stay within what the hardware prefetcher follows.
+    # Velocities predicted at the end of the step, for dashpots, exist in viscous scenes only.
+    viscous = model.features.viscous
+    e.pos, e.vel, e.omega = (ti.Vector.field(3, real) for _ in range(3))
+    e.radius, e.mass = ti.field(real), ti.field(real)
+    e.material = ti.field(ti.i32)
+    record = [e.pos, e.vel, e.omega]
+    if viscous:
+        e.vel_pred, e.omega_pred = ti.Vector.field(3, real), ti.Vector.field(3, real)
+        record += [e.vel_pred, e.omega_pred]
+    ti.root.dense(ti.i, n).place(*record, e.radius, e.mass, e.material)
+    if not viscous:
+        e.vel_pred = ti.Vector.field(3, real, 1)
+        e.omega_pred = ti.Vector.field(3, real, 1)
+    for name in ("force", "torque", "ref_pos"):
         setattr(e, name, ti.Vector.field(3, real, n))
-    # velocities predicted at the end of the step, for dashpots (viscous scenes only)
-    nv = n if model.features.viscous else 1
-    e.vel_pred = ti.Vector.field(3, real, nv)
-    e.omega_pred = ti.Vector.field(3, real, nv)
     # constant external body force per ball (N), only in scenes that use one
     e.body_force = ti.Vector.field(3, real, n if model.features.body_forces else 1)
     # rigid clumps: members are balls; each clump integrates its centroid and orientation.
@@ -104,15 +113,15 @@ def allocate(e, model, caps: Capacities, real) -> None:
     e.n_pairs = ti.field(ti.i32, ())
     e.nbr = ti.field(ti.i32, caps.pairs)
     e.nbr_new = ti.field(ti.i32, caps.pairs)
-    e.pair_xi = ti.Vector.field(3, real, caps.pairs)
     e.pair_xi_new = ti.Vector.field(3, real, caps.pairs)
     rolling_pairs = caps.pairs if model.features.rolling else 1
     e.pair_mr = ti.Vector.field(3, real, rolling_pairs)
     e.pair_mr_new = ti.Vector.field(3, real, rolling_pairs)
-    e.pair_force = ti.Vector.field(3, real, caps.pairs)       # on ball i (N)
     e.pair_force_new = ti.Vector.field(3, real, caps.pairs)
     # the j side of each pair: its torque, and the transposed list (pairs where a ball is j),
     # so each ball gathers its own forces and the force pass needs no atomics
+    e.pair_xi = ti.Vector.field(3, real, caps.pairs)
+    e.pair_force = ti.Vector.field(3, real, caps.pairs)       # on ball i (N)
     e.pair_torque_j = ti.Vector.field(3, real, caps.pairs)    # on ball j (N·m)
     e.trow_start = ti.field(ti.i32, n + 1)
     e.tcount = ti.field(ti.i32, n)
@@ -170,9 +179,11 @@ def allocate(e, model, caps: Capacities, real) -> None:
     e.skin = caps.skin
     # scalars: gravity, rebuild state, energy accumulators, statistics (engine precision)
     e.gravity = ti.Vector.field(3, real, ())
-    e.max_disp2 = ti.field(real, ())
-    # energy_acc: 0 body work, 1 boundary work, 2 viscous damping, 3 local damping, 4 friction
-    e.energy_acc = ti.field(real, 5)
+    e.rebuild_flag = ti.field(ti.i32, ())   # 1 once a ball moved far enough to need a new list
+    # energy books per ball (J): 0 body work, 1 boundary work, 2 viscous damping, 3 local
+    # damping, 4 friction; each loop adds to the ball it owns (a clump's terms go to its
+    # first member), so two threads never add into the same place. Totals: the column sums.
+    e.energy_acc = ti.Vector.field(5, real, n if model.features.energy else 1)
     # per force pass: 0 ball contacts, 1 wall contacts, 2 max overlap (m), 3 max normal force (N),
     # 4 max overlap / radius, 5 strain energy (J)
     e.stats = ti.field(real, 8)
@@ -252,8 +263,21 @@ def upload(e, model, gravity) -> None:
     bonds_mod.upload(e, model, _load)
 
 
+def _books(field, arr):
+    """Energy books of a checkpoint written when they were one total per term (shape (k,)):
+    the totals go to the first row of the per-ball (per-bond) table."""
+    arr = np.asarray(arr)
+    if (arr.ndim == 1 and isinstance(field, ti.lang.matrix.MatrixField) and len(field.shape) == 1
+            and field.m == 1 and field.n == arr.shape[0]):
+        rows = np.zeros((field.shape[0], arr.shape[0]))
+        rows[0] = arr
+        return rows
+    return arr
+
+
 def snapshot(e) -> dict[str, np.ndarray]:
     """Complete dynamic state as numpy arrays (pair tables cut to the used length)."""
+    e.compute_wall_totals()
     out = {name: getattr(e, name).to_numpy() for name in _BALL_FIELDS + _BALL_STATIC + _SMALL_FIELDS + _CLUMP_FIELDS}
     for count, rows, names in (("n_pairs", "row_start", _PAIR_FIELDS),
                                ("n_wall_entries", "wrow_start", _WALL_ENTRY_FIELDS)):
@@ -274,7 +298,7 @@ def restore(e, snap: dict[str, np.ndarray]) -> None:
     """Load a ``snapshot`` (possibly into an engine with larger tables)."""
     for name in _BALL_FIELDS + _BALL_STATIC + _SMALL_FIELDS + _CLUMP_FIELDS:
         if name in snap:     # checkpoints written before clumps existed lack the clump fields
-            _load(getattr(e, name), snap[name])
+            _load(getattr(e, name), _books(getattr(e, name), snap[name]))
     for count, rows, names in (("n_pairs", "row_start", _PAIR_FIELDS),
                                ("n_wall_entries", "wrow_start", _WALL_ENTRY_FIELDS)):
         getattr(e, count)[None] = int(snap[count])
@@ -296,4 +320,4 @@ def restore(e, snap: dict[str, np.ndarray]) -> None:
         _load(e.tri_cand_count, cc.astype(np.int32))
     for name in bonds_mod.BOND_STATE_FIELDS:
         if name in snap:
-            _load(getattr(e, name), snap[name])
+            _load(getattr(e, name), _books(getattr(e, name), snap[name]))

@@ -62,13 +62,46 @@ def test_parallel_loops_agree_with_serial_ones():
     to round-off (summation order differs), so the parallel path is exercised by CI."""
     import dataclasses
     scene = _scene(deterministic=False)
-    runs = []
+    runs, books, walls = [], [], []
     for parallel in (False, True):
         settings = dataclasses.replace(scene.settings, parallel=parallel)
         sim = Simulation(scene.model, settings, scene.regions, scene.record, scene.every)
         assert sim.engine.serial is (not parallel)
         sim.run(steps=600)
         runs.append(sim.engine.ball_arrays())
+        books.append(sim.energies())
+        walls.append((sim.wall_vector(0, "force"), sim.wall_vector(1, "force"), sim.wall_vector(0, "moment")))
     assert runs[0]["position"].shape == runs[1]["position"].shape
     np.testing.assert_allclose(runs[1]["position"], runs[0]["position"], rtol=0, atol=1e-9)
     np.testing.assert_allclose(runs[1]["velocity"], runs[0]["velocity"], rtol=0, atol=1e-6)
+    # the energy books (kept per ball) and the wall totals (summed from the ball-wall
+    # entries when read) agree too: relative 1e-6 of the largest term
+    scale = max(abs(v) for v in books[0].values())
+    assert scale > 0 and books[0]["local_damping"] > 0 and books[0]["friction"] > 0
+    for k in ("body", "boundary", "damping", "local_damping", "friction", "total"):
+        assert abs(books[1][k] - books[0][k]) <= 1e-6 * scale, k
+    weight = float(np.sum(scene.model.mass)) * 9.81
+    assert np.linalg.norm(walls[0][0]) > 0.1 * weight
+    for a, b in zip(walls[0], walls[1]):
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-6 * weight)
+
+
+def test_checkpoint_with_energy_totals_of_the_earlier_format_resumes_its_books(tmp_path):
+    """Checkpoints written before the energy books were kept per ball hold one total per
+    term; loading one puts the totals back, so the books read the same (round-off)."""
+    scene = _scene()
+    sim = _sim(scene)
+    sim.run(steps=800)
+    before = sim.energies()
+    sim.save_checkpoint(str(tmp_path / "new.npz"))
+    with np.load(tmp_path / "new.npz", allow_pickle=False) as f:
+        data = {k: f[k] for k in f.files}
+    assert data["energy_acc"].ndim == 2 and data["energy_acc"].shape[1] == 5
+    data["energy_acc"] = data["energy_acc"].sum(axis=0)            # the earlier layout
+    np.savez(tmp_path / "old.npz", **data)
+    resumed = _sim(scene)
+    resumed.load_checkpoint(str(tmp_path / "old.npz"))
+    after = resumed.energies()
+    scale = max(abs(v) for v in before.values())
+    for k in ("body", "boundary", "damping", "local_damping", "friction", "total"):
+        assert abs(after[k] - before[k]) <= 1e-12 * scale, k

@@ -3,17 +3,16 @@ history, and rolling resistance (PFC rrlinear). Shared by ball–ball and ball�
 """
 import taichi as ti
 
-from .springs import spring, COL_MU, COL_ETA, COL_MUR, COL_ETA_T
+from .springs import spring, COL_MU, COL_ETA, COL_MUR, COL_ETA_TN
 
 
 @ti.func
 def onto_plane(h, n):
     """Rotate a history vector onto the current tangent plane, keeping its length."""
-    norm0 = h.norm()
     out = h - h.dot(n) * n
-    norm1 = out.norm()
-    if norm1 > 1e-300 and norm0 > 0.0:
-        out *= norm0 / norm1
+    n1sq = out.norm_sqr()
+    if n1sq > 1e-300:
+        out *= ti.sqrt(h.norm_sqr() / n1sq)   # one root for the length ratio
     else:
         out = out * 0.0
     return out
@@ -36,7 +35,8 @@ def respond(law, n, delta, r_eff, m_eff, v_rel, v_damp, w_rel, xi, mr, dt,
     eta = law[COL_ETA]
     vn = v_rel.dot(n)
     vdn = v_damp.dot(n)
-    gn = eta * ti.sqrt(m_eff * sn)
+    root_mk = ti.sqrt(m_eff * sn)   # the shear dashpot scales with it too (COL_ETA_TN)
+    gn = eta * root_mk
     fn = ti.max(fe + gn * vdn, 0.0)         # no tension across a frictional contact
     # dashpot work (J), ≥ 0 up to the cut-off: the force acts through the kicks around the
     # end of the step, so its work is taken with the end-of-step velocity it was made from
@@ -51,9 +51,9 @@ def respond(law, n, delta, r_eff, m_eff, v_rel, v_damp, w_rel, xi, mr, dt,
         du = vt * dt
         xi = xi_old + du
         limit = law[COL_MU] * fn
-        gt = law[COL_ETA_T] * ti.sqrt(m_eff * st)
+        gt = law[COL_ETA_TN] * root_mk
         ft = -st * xi - gt * vdt
-        if ft.norm() <= limit:
+        if ft.norm_sqr() <= limit * limit:
             e_damp += gt * vdt.dot(vdt) * dt
         else:
             # sliding: elastic force of the trial spring scaled to the Coulomb limit,

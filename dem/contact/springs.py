@@ -2,11 +2,11 @@
 
 Columns of a pair-law row (see ``dem.materials.PairLaw.COLUMNS``):
 0 model, 1 kn (N/m), 2 ks (N/m), 3 E* (Pa), 4 G* (Pa), 5 μ, 6 η (normal dashpot),
-7 μr, 8 ηt (shear dashpot).
+7 μr, 8 ηt (shear dashpot), 9 ηt √(kt/kn) (the shear dashpot referred to the normal stiffness).
 """
 import taichi as ti
 
-COL_MODEL, COL_KN, COL_KS, COL_ESTAR, COL_GSTAR, COL_MU, COL_ETA, COL_MUR, COL_ETA_T = range(9)
+COL_MODEL, COL_KN, COL_KS, COL_ESTAR, COL_GSTAR, COL_MU, COL_ETA, COL_MUR, COL_ETA_T, COL_ETA_TN = range(10)
 
 
 @ti.func
