@@ -3,10 +3,12 @@ import taichi as ti
 
 from .contact.springs import spring
 from .rigid import world_angular_velocity
-from .forces import S_MAX_OVERLAP, S_MAX_FN, S_MAX_RATIO, S_STRAIN
+from .forces import S_BALL_CONTACTS, S_WALL_CONTACTS, S_MAX_OVERLAP, S_MAX_FN, S_MAX_RATIO, S_STRAIN
 
 # rotational inertia factor of a solid sphere's tangential mode: 1 + m r² / I
 SPHERE_TANGENTIAL = 3.5
+# reductions over the balls run in this many blocks, each into locals, then once into the total
+REDUCE_BLOCKS = 64
 
 
 class ProbeKernels:
@@ -49,49 +51,61 @@ class ProbeKernels:
                     self.wall_force[g] -= f
                     self.wall_moment[g] -= (self.pos[i] + self.went_branch[k] - self.wall_reference(g)).cross(f) + m
 
+    @ti.func
+    def _block(self, b):
+        """Balls lo … hi−1 of reduction block b (of REDUCE_BLOCKS)."""
+        return b * self.n_balls // REDUCE_BLOCKS, (b + 1) * self.n_balls // REDUCE_BLOCKS
+
     @ti.kernel
     def compute_contact_stats(self):
         """Fill ``stats``: contact counts, max overlap (m), max normal force (N), max overlap
         over radius and the strain energy (J) of the current contacts. Kept out of the force
-        pass, where the atomics on shared scalars cost about a third of its time."""
+        pass; each block of balls reduces into locals and meets the shared totals once
+        (an atomic per contact on the same few addresses made two threads 20 × slower)."""
         for k in range(8):
             self.stats[k] = 0.0
         ti.loop_config(serialize=self.serial)
-        for i in range(self.n_balls):
-            ri = self.radius[i]
-            for k in range(self.row_start[i], self.row_start[i + 1]):
-                j = self.nbr[k]
-                rj = self.radius[j]
-                dvec = self.pos[j] - self.pos[i]
-                dist = dvec.norm()
-                delta = ri + rj - dist
-                if ti.static(self.features.bond_links):
-                    if self._link_active(k):
-                        delta = -1.0   # counted with the bonds
-                if delta > 0.0 and dist > 0.0:
-                    fn = -self.pair_force[k].dot(dvec / dist)
-                    mr = ti.Vector([0.0, 0.0, 0.0])
-                    if ti.static(self.features.rolling):
-                        mr = self.pair_mr[k]
-                    self._tally(0, delta, ti.min(ri, rj), fn,
-                                self._strain(self.laws[self.material[i], self.material[j]], ri * rj / (ri + rj),
-                                             delta, self.pair_xi[k], mr))
-            for k in range(self.wrow_start[i], self.wrow_start[i + 1]):
-                delta, n, v, ref, mat = self.wall_geometry(i, self.went_wall[k])
-                if delta > 0.0:
-                    mr = ti.Vector([0.0, 0.0, 0.0])
-                    if ti.static(self.features.rolling):
-                        mr = self.went_mr[k]
-                    self._tally(1, delta, ri, -self.went_force[k].dot(n),
-                                self._strain(self.laws[self.material[i], mat], ri, delta, self.went_xi[k], mr))
-
-    @ti.func
-    def _tally(self, slot, delta, r, fn, strain):
-        self.stats[slot] += 1.0
-        ti.atomic_max(self.stats[S_MAX_OVERLAP], delta)
-        ti.atomic_max(self.stats[S_MAX_FN], fn)
-        ti.atomic_max(self.stats[S_MAX_RATIO], delta / r)
-        self.stats[S_STRAIN] += strain
+        for b in range(REDUCE_BLOCKS):
+            lo, hi = self._block(b)
+            n_ball, n_wall, max_ov, max_fn, max_ratio, strain = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+            for i in range(lo, hi):
+                ri = self.radius[i]
+                for k in range(self.row_start[i], self.row_start[i + 1]):
+                    j = self.nbr[k]
+                    rj = self.radius[j]
+                    dvec = self.pos[j] - self.pos[i]
+                    dist = dvec.norm()
+                    delta = ri + rj - dist
+                    if ti.static(self.features.bond_links):
+                        if self._link_active(k):
+                            delta = -1.0   # counted with the bonds
+                    if delta > 0.0 and dist > 0.0:
+                        mr = ti.Vector([0.0, 0.0, 0.0])
+                        if ti.static(self.features.rolling):
+                            mr = self.pair_mr[k]
+                        n_ball += 1.0
+                        max_ov = ti.max(max_ov, delta)
+                        max_fn = ti.max(max_fn, -self.pair_force[k].dot(dvec / dist))
+                        max_ratio = ti.max(max_ratio, delta / ti.min(ri, rj))
+                        strain += self._strain(self.laws[self.material[i], self.material[j]], ri * rj / (ri + rj),
+                                               delta, self.pair_xi[k], mr)
+                for k in range(self.wrow_start[i], self.wrow_start[i + 1]):
+                    delta, n, v, ref, mat = self.wall_geometry(i, self.went_wall[k])
+                    if delta > 0.0:
+                        mr = ti.Vector([0.0, 0.0, 0.0])
+                        if ti.static(self.features.rolling):
+                            mr = self.went_mr[k]
+                        n_wall += 1.0
+                        max_ov = ti.max(max_ov, delta)
+                        max_fn = ti.max(max_fn, -self.went_force[k].dot(n))
+                        max_ratio = ti.max(max_ratio, delta / ri)
+                        strain += self._strain(self.laws[self.material[i], mat], ri, delta, self.went_xi[k], mr)
+            self.stats[S_BALL_CONTACTS] += n_ball
+            self.stats[S_WALL_CONTACTS] += n_wall
+            ti.atomic_max(self.stats[S_MAX_OVERLAP], max_ov)
+            ti.atomic_max(self.stats[S_MAX_FN], max_fn)
+            ti.atomic_max(self.stats[S_MAX_RATIO], max_ratio)
+            self.stats[S_STRAIN] += strain
 
     @ti.kernel
     def contact_critical_step(self) -> float:
@@ -99,24 +113,28 @@ class ProbeKernels:
         min √(m*/sn) and √(m*/(3.5 st)), and of the intact bonds; 1e300 when nothing touches."""
         self.scratch[0] = 1e300
         ti.loop_config(serialize=self.serial)
-        for i in range(self.n_balls):
-            ri = self.radius[i]
-            mi = self.mass[i]
-            for k in range(self.row_start[i], self.row_start[i + 1]):
-                j = self.nbr[k]
-                rj = self.radius[j]
-                delta = ri + rj - (self.pos[j] - self.pos[i]).norm()
-                if delta > 0.0:
-                    m_eff = mi * self.mass[j] / (mi + self.mass[j])
-                    law = self.laws[self.material[i], self.material[j]]
-                    fe, sn, st = spring(law, ri * rj / (ri + rj), delta, ti.static(self.features.linear), ti.static(self.features.hertz))
-                    ti.atomic_min(self.scratch[0], self._crit(m_eff, sn, st))
-            for k in range(self.wrow_start[i], self.wrow_start[i + 1]):
-                delta, n, v, ref, mat = self.wall_geometry(i, self.went_wall[k])
-                if delta > 0.0:
-                    law = self.laws[self.material[i], mat]
-                    fe, sn, st = spring(law, ri, delta, ti.static(self.features.linear), ti.static(self.features.hertz))
-                    ti.atomic_min(self.scratch[0], self._crit(mi, sn, st))
+        for b in range(REDUCE_BLOCKS):
+            lo, hi = self._block(b)
+            crit = 1e300
+            for i in range(lo, hi):
+                ri = self.radius[i]
+                mi = self.mass[i]
+                for k in range(self.row_start[i], self.row_start[i + 1]):
+                    j = self.nbr[k]
+                    rj = self.radius[j]
+                    delta = ri + rj - (self.pos[j] - self.pos[i]).norm()
+                    if delta > 0.0:
+                        m_eff = mi * self.mass[j] / (mi + self.mass[j])
+                        law = self.laws[self.material[i], self.material[j]]
+                        fe, sn, st = spring(law, ri * rj / (ri + rj), delta, ti.static(self.features.linear), ti.static(self.features.hertz))
+                        crit = ti.min(crit, self._crit(m_eff, sn, st))
+                for k in range(self.wrow_start[i], self.wrow_start[i + 1]):
+                    delta, n, v, ref, mat = self.wall_geometry(i, self.went_wall[k])
+                    if delta > 0.0:
+                        law = self.laws[self.material[i], mat]
+                        fe, sn, st = spring(law, ri, delta, ti.static(self.features.linear), ti.static(self.features.hertz))
+                        crit = ti.min(crit, self._crit(mi, sn, st))
+            ti.atomic_min(self.scratch[0], crit)
         if ti.static(self.features.bonds):
             self._bond_critical()
         return self.scratch[0]

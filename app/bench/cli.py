@@ -12,7 +12,10 @@ def _throughput(args) -> int:
             raise ConfigError("--n", n, "must be ≥ 8 balls")
     if args.steps < 1:
         raise ConfigError("--steps", args.steps, "must be ≥ 1")
-    res = throughput(sizes, args.steps, peer=args.peer, precision=args.precision, cores=args.cores)
+    if args.repeat < 1:
+        raise ConfigError("--repeat", args.repeat, "must be ≥ 1")
+    res = throughput(sizes, args.steps, peer=args.peer, precision=args.precision, cores=args.cores,
+                     repeat=args.repeat)
     print(report(res))
     if args.json:
         write_json(args.json, res)
@@ -64,6 +67,8 @@ def add_subcommand(sub) -> None:
     t = bs.add_parser("throughput", help="dense Hertz–Mindlin lattice: particle-steps per second")
     t.add_argument("--n", type=int, help="one size (balls); default 20 000, 200 000 and 1 000 000")
     t.add_argument("--steps", type=int, default=200, help="time steps per size (default 200)")
+    t.add_argument("--repeat", type=int, default=3,
+                   help="timed runs per size, taking turns with the peer; medians are reported (default 3)")
     t.add_argument("--peer", choices=["liggghts"], help="also run the same scene in LIGGGHTS (mpirun -np CORES)")
     t.add_argument("--cores", type=int, default=2, help="MPI ranks for the peer (default 2)")
     t.add_argument("--precision", choices=["f64", "f32"], default="f64")

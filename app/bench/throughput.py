@@ -13,6 +13,7 @@ import shutil
 import subprocess
 import tempfile
 import time
+from typing import Callable
 
 import numpy as np
 
@@ -33,20 +34,31 @@ def field_bytes(engine) -> int:
     return total
 
 
-def run_mastic(n: int, steps: int, precision: str = "f64", arch: str = "cpu") -> dict:
-    """Throughput of the engine on the lattice of about ``n`` balls."""
+def run_mastic(n: int, steps: int, precision: str = "f64", arch: str = "cpu", repeat: int = 1,
+               between: Callable[[int], None] | None = None) -> dict:
+    """Throughput of the engine on the lattice of about ``n`` balls: ``repeat`` timed runs of
+    ``steps`` steps on one warmed-up simulation; ``between(k)`` is called after run k (the
+    peer's turn), so both codes meet the machine in the same state. The figure is the
+    median of the runs (each run's rate is kept in ``repeats``)."""
     from dem import Settings, Simulation
     model = lattice_model(n)
     sim = Simulation(model, Settings(dt=DT, precision=precision, arch=arch, check_every=10 ** 9))
     sim.run(steps=10)                      # compile and warm up
     e = sim.engine
-    rebuilds0 = e.rebuilds
-    t0 = time.perf_counter()
-    sim.run(steps=steps)
-    wall = time.perf_counter() - t0
     nb = model.n_balls
-    return {"n": nb, "steps": steps, "wall_time": wall, "particle_steps_per_second": nb * steps / wall,
-            "rebuilds": sim.engine.rebuilds - rebuilds0, "pairs": int(sim.engine.n_pairs[None]),
+    rebuilds0 = e.rebuilds
+    rates, walls = [], []
+    for k in range(max(1, int(repeat))):
+        t0 = time.perf_counter()
+        sim.run(steps=steps)
+        wall = time.perf_counter() - t0
+        walls.append(wall)
+        rates.append(nb * steps / wall)
+        if between is not None:
+            between(k)
+    return {"n": nb, "steps": steps, "wall_time": float(np.median(walls)),
+            "particle_steps_per_second": float(np.median(rates)), "repeats": rates,
+            "rebuilds": (sim.engine.rebuilds - rebuilds0) / len(rates), "pairs": int(sim.engine.n_pairs[None]),
             "contacts": sim.contact_figures()["count"], "bytes_per_particle": field_bytes(sim.engine) / nb,
             "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
             "precision": precision, "backend": sim.backend}
@@ -114,16 +126,34 @@ def run_liggghts(n: int, steps: int, cores: int = 2) -> dict:
             "particle_steps_per_second": atoms * st / t, "version": "LIGGGHTS (Debian package)"}
 
 
-def throughput(sizes, steps: int, peer: str | None = None, precision: str = "f64", cores: int = 2) -> dict:
-    """Benchmark result: {"runs": [...], "peer": {...}} (see the issue for the keys)."""
-    runs = [run_mastic(n, steps, precision) for n in sizes]
-    out = {"benchmark": "throughput", "dt": DT, "machine": machine(), "runs": runs}
+def throughput(sizes, steps: int, peer: str | None = None, precision: str = "f64", cores: int = 2,
+               repeat: int = 3) -> dict:
+    """Benchmark result: {"runs": [...], "peer": {...}} (see the issue for the keys).
+
+    With a peer, the two codes take turns ``repeat`` times per size and the ratio is the
+    median of the turn-by-turn ratios: on a shared machine the speed of both drifts by
+    tens of per cent over minutes, and turns keep the ratio out of that drift."""
+    out = {"benchmark": "throughput", "dt": DT, "machine": machine(), "runs": [], "repeat": int(repeat)}
     if peer == "liggghts":
         out["peer"] = {"name": "liggghts", "runs": []}
-        for r in runs:
-            lg = run_liggghts(r["n"], steps, cores)
-            if "particle_steps_per_second" in lg:
-                lg["mastic_over_peer"] = r["particle_steps_per_second"] / lg["particle_steps_per_second"]
+    for n in sizes:
+        turns = []
+        between = None
+        if peer == "liggghts":
+            def between(k, n=n):
+                turns.append(run_liggghts(n, steps, cores))
+        r = run_mastic(n, steps, precision, repeat=repeat, between=between)
+        out["runs"].append(r)
+        if peer == "liggghts":
+            good = [(m, lg) for m, lg in zip(r["repeats"], turns) if "particle_steps_per_second" in lg]
+            if not good:
+                out["peer"]["runs"].append(turns[-1] if turns else {"error": "no run"})
+                continue
+            lg = dict(good[-1][1])
+            peer_rates = [t["particle_steps_per_second"] for _, t in good]
+            lg["particle_steps_per_second"] = float(np.median(peer_rates))
+            lg["repeats"] = peer_rates
+            lg["mastic_over_peer"] = float(np.median([m / p for (m, _), p in zip(good, peer_rates)]))
             out["peer"]["runs"].append(lg)
     return out
 
@@ -151,6 +181,9 @@ def report(res: dict) -> str:
             row += (f"  {p['particle_steps_per_second']:>14.3e}  {p['mastic_over_peer']:>5.2f}"
                     if "particle_steps_per_second" in p else f"  {p.get('error')}")
         lines.append(row)
+    if "peer" in res and res.get("repeat", 1) > 1:
+        lines.append(f"medians of {res['repeat']} turns per size (Mastic and LIGGGHTS alternating); "
+                     "ratio: median of the turn-by-turn ratios")
     if len(res["runs"]) > 1:
         base = res["runs"][0]["particle_steps_per_second"]
         lines.append("cost per particle-step relative to the smallest size: "
