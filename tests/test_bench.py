@@ -11,15 +11,19 @@ from app.cli import main
 
 def test_lattice_has_six_contacts_per_ball_and_memory_under_1_kib(tmp_path):
     out = tmp_path / "b.json"
-    assert main(["bench", "throughput", "--n", "1000", "--steps", "5", "--json", str(out)]) == 0
+    assert main(["bench", "throughput", "--n", "1000", "--steps", "5", "--repeat", "2", "--phases",
+                 "--json", str(out)]) == 0
     res = json.loads(out.read_text())
     run = res["runs"][0]
     assert run["n"] == 1000
     # 10×10×10 lattice: 3 × 10 × 10 × 9 ball pairs, each overlapping by 3 µm
     assert run["pairs"] == 2700
     assert run["contacts"] == 2700 + 6 * 100
-    assert run["particle_steps_per_second"] > 0
+    assert len(run["repeats"]) == 2 and run["particle_steps_per_second"] > 0
     assert run["bytes_per_particle"] < 1024
+    # the phases of the step, each timed alone (figures themselves are not tested)
+    assert set(run["phases_ms"]) == {"kick_drift", "move_walls", "contacts", "final_kick", "step"}
+    assert all(v > 0 for v in run["phases_ms"].values())
 
 
 def test_liggghts_twin_describes_the_same_scene():

@@ -15,7 +15,7 @@ def _throughput(args) -> int:
     if args.repeat < 1:
         raise ConfigError("--repeat", args.repeat, "must be ≥ 1")
     res = throughput(sizes, args.steps, peer=args.peer, precision=args.precision, cores=args.cores,
-                     repeat=args.repeat)
+                     repeat=args.repeat, phases=args.phases)
     print(report(res))
     if args.json:
         write_json(args.json, res)
@@ -70,6 +70,8 @@ def add_subcommand(sub) -> None:
     t.add_argument("--repeat", type=int, default=3,
                    help="timed runs per size, taking turns with the peer; medians are reported (default 3)")
     t.add_argument("--peer", choices=["liggghts"], help="also run the same scene in LIGGGHTS (mpirun -np CORES)")
+    t.add_argument("--phases", action="store_true",
+                   help="after the timed runs, time each phase of the step (kick, contacts, final kick) alone")
     t.add_argument("--cores", type=int, default=2, help="MPI ranks for the peer (default 2)")
     t.add_argument("--precision", choices=["f64", "f32"], default="f64")
     t.add_argument("--json", help="write the figures to this JSON file")

@@ -35,7 +35,7 @@ def field_bytes(engine) -> int:
 
 
 def run_mastic(n: int, steps: int, precision: str = "f64", arch: str = "cpu", repeat: int = 1,
-               between: Callable[[int], None] | None = None) -> dict:
+               between: Callable[[int], None] | None = None, phases: bool = False) -> dict:
     """Throughput of the engine on the lattice of about ``n`` balls: ``repeat`` timed runs of
     ``steps`` steps on one warmed-up simulation; ``between(k)`` is called after run k (the
     peer's turn), so both codes meet the machine in the same state. The figure is the
@@ -56,12 +56,16 @@ def run_mastic(n: int, steps: int, precision: str = "f64", arch: str = "cpu", re
         rates.append(nb * steps / wall)
         if between is not None:
             between(k)
-    return {"n": nb, "steps": steps, "wall_time": float(np.median(walls)),
-            "particle_steps_per_second": float(np.median(rates)), "repeats": rates,
-            "rebuilds": (sim.engine.rebuilds - rebuilds0) / len(rates), "pairs": int(sim.engine.n_pairs[None]),
-            "contacts": sim.contact_figures()["count"], "bytes_per_particle": field_bytes(sim.engine) / nb,
-            "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
-            "precision": precision, "backend": sim.backend}
+    out = {"n": nb, "steps": steps, "wall_time": float(np.median(walls)),
+           "particle_steps_per_second": float(np.median(rates)), "repeats": rates,
+           "rebuilds": (sim.engine.rebuilds - rebuilds0) / len(rates), "pairs": int(sim.engine.n_pairs[None]),
+           "contacts": sim.contact_figures()["count"], "bytes_per_particle": field_bytes(sim.engine) / nb,
+           "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
+           "precision": precision, "backend": sim.backend}
+    if phases:
+        from .phases import phase_times
+        out["phases_ms"] = phase_times(sim.engine, DT)
+    return out
 
 
 def liggghts_input(n: int, steps: int) -> str:
@@ -127,7 +131,7 @@ def run_liggghts(n: int, steps: int, cores: int = 2) -> dict:
 
 
 def throughput(sizes, steps: int, peer: str | None = None, precision: str = "f64", cores: int = 2,
-               repeat: int = 3) -> dict:
+               repeat: int = 3, phases: bool = False) -> dict:
     """Benchmark result: {"runs": [...], "peer": {...}} (see the issue for the keys).
 
     With a peer, the two codes take turns ``repeat`` times per size and the ratio is the
@@ -142,7 +146,7 @@ def throughput(sizes, steps: int, peer: str | None = None, precision: str = "f64
         if peer == "liggghts":
             def between(k, n=n):
                 turns.append(run_liggghts(n, steps, cores))
-        r = run_mastic(n, steps, precision, repeat=repeat, between=between)
+        r = run_mastic(n, steps, precision, repeat=repeat, between=between, phases=phases)
         out["runs"].append(r)
         if peer == "liggghts":
             good = [(m, lg) for m, lg in zip(r["repeats"], turns) if "particle_steps_per_second" in lg]
@@ -181,6 +185,11 @@ def report(res: dict) -> str:
             row += (f"  {p['particle_steps_per_second']:>14.3e}  {p['mastic_over_peer']:>5.2f}"
                     if "particle_steps_per_second" in p else f"  {p.get('error')}")
         lines.append(row)
+    for r in res["runs"]:
+        if "phases_ms" in r:
+            ph = r["phases_ms"]
+            lines.append(f"{r['n']:>9} balls, ms per call: " + ", ".join(f"{k} {v:.2f}" for k, v in ph.items())
+                         + f" (contacts {100 * ph['contacts'] / ph['step']:.0f} % of a step)")
     if "peer" in res and res.get("repeat", 1) > 1:
         lines.append(f"medians of {res['repeat']} turns per size (Mastic and LIGGGHTS alternating); "
                      "ratio: median of the turn-by-turn ratios")
