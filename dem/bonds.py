@@ -110,7 +110,7 @@ class BondKernels:
         """Slots, unit normal a → b, overlap (m, negative across a gap) and lever arms (m)."""
         ia = self.slot_of[self.bond_a[b]]
         ib = self.slot_of[self.bond_b[b]]
-        dvec = self.pos[ib] - self.pos[ia]
+        dvec = ti.cast(self.pos[ib] - self.pos[ia], self.real)
         dist = dvec.norm()
         n = ti.Vector([1.0, 0.0, 0.0])
         if dist > 0.0:
@@ -195,7 +195,7 @@ class BondKernels:
                         force, e_diss, e_break, status = self._burgers(b, par, n, vn, vt, twist, dt)
                 if status != INTACT:
                     self.bond_status[b] = status
-                    self.bond_where[b] = self.pos[ia] + arm_a * n
+                    self.bond_where[b] = ti.cast(self.pos[ia], self.real) + arm_a * n
                 self.bond_force[b] = force
                 self.bond_moment[b] = moment
                 ti.atomic_add(self.force[ia], force)

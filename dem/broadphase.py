@@ -213,7 +213,7 @@ class BroadphaseKernels:
             self.tmp_vec[s] = f[self.perm[s]]
         ti.loop_config(serialize=self.serial)
         for s in range(self.n_balls):
-            f[s] = self.tmp_vec[s]
+            f[s] = ti.cast(self.tmp_vec[s], f.dtype)   # tmp_vec holds positions' precision
 
     @ti.func
     def _permute_real(self, f):

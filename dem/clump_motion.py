@@ -74,7 +74,7 @@ class ClumpKernels:
             k = self.slot_of[s]
             f = self.force[k]
             F += f
-            T += (self.pos[k] - x).cross(f) + self.torque[k]
+            T += ti.cast(self.pos[k] - x, self.real).cross(f) + self.torque[k]
         return F, T
 
     @ti.func
@@ -103,7 +103,7 @@ class ClumpKernels:
             x = self.clump_pos[c]
             for s in range(self.clump_first[c], self.clump_first[c + 1]):
                 k = self.slot_of[s]
-                self.vel[k] = v + w.cross(self.pos[k] - x)
+                self.vel[k] = v + w.cross(ti.cast(self.pos[k] - x, self.real))
                 self.omega[k] = w
 
     @ti.func

@@ -148,7 +148,7 @@ class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ClumpKernels, P
     """Fields and kernels of one scene. ``skin`` (m) is the Verlet-list margin."""
 
     def __init__(self, model: Model, real, gravity, skin: float, caps: state_mod.Capacities | None = None,
-                 parallel: bool | None = None, levels: int | None = None):
+                 parallel: bool | None = None, levels: int | None = None, position_real=None):
         self.model = model
         self.features = model.features
         # a parallel task costs 60–100 µs to launch on a 2-core CPU and a step has ~10 of them:
@@ -159,7 +159,7 @@ class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ClumpKernels, P
         # broad-phase levels (1: the plain dense grid); compiled in as a constant
         self.grid = grid_levels(model, skin, levels)
         self.n_levels = len(self.grid)
-        state_mod.allocate(self, model, caps, real)
+        state_mod.allocate(self, model, caps, real, position_real)
         state_mod.upload(self, model, gravity)
         ncell = sum(g["cells"] for g in self.grid)
         if ncell > caps.cells:
@@ -169,7 +169,7 @@ class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ClumpKernels, P
         self.grid_h[None] = float(g0["h"])
         self.grid_dims[None] = [int(v) for v in g0["dims"]]
         nl = self.n_levels
-        self.lvl_lo, self.lvl_h, self.lvl_rmax = ti.Vector.field(3, real, nl), ti.field(real, nl), ti.field(real, nl)
+        self.lvl_lo, self.lvl_h, self.lvl_rmax = ti.Vector.field(3, self.preal, nl), ti.field(real, nl), ti.field(real, nl)
         self.lvl_dims, self.lvl_off = ti.Vector.field(3, ti.i32, nl), ti.field(ti.i32, nl + 1)
         state_mod._load(self.lvl_lo, np.array([g["lo"] for g in self.grid], float))
         state_mod._load(self.lvl_h, np.array([g["h"] for g in self.grid], float))

@@ -38,7 +38,7 @@ class ForceKernels:
         e_f = 0.0
         for k in range(self.row_start[i], self.row_start[i + 1]):
             j = self.nbr[k]
-            dvec = self.pos[j] - xi_
+            dvec = ti.cast(self.pos[j] - xi_, self.real)   # positions may be f64 ("mixed")
             dist = dvec.norm()
             rj = self.radius[j]
             delta = ri + rj - dist
@@ -134,15 +134,15 @@ class ForceKernels:
         if ti.static(self.features.planes > 0):
             if kind == 0:
                 nrm = self.plane_normal[w]
-                delta = r - (x - self.plane_point[w]).dot(nrm)
+                delta = r - ti.cast(x - self.plane_point[w], self.real).dot(nrm)
                 n = -nrm
                 v_wall = self.plane_velocity[w]
-                ref = self.plane_point[w]
+                ref = ti.cast(self.plane_point[w], self.real)
                 mat = self.plane_material[w]
         if ti.static(self.features.cylinders > 0):
             if kind == 1:
                 a = self.cyl_axis[w]
-                rel = x - self.cyl_point[w]
+                rel = ti.cast(x - self.cyl_point[w], self.real)
                 h = rel.dot(a)
                 radial = rel - h * a
                 rho = radial.norm()
@@ -154,9 +154,9 @@ class ForceKernels:
                     else:
                         delta = self.cyl_radius[w] + r - rho
                         n = -u
-                cp = x + (r - 0.5 * ti.max(delta, 0.0)) * n
-                v_wall = self.cyl_velocity[w] + (self.cyl_spin[w] * a).cross(cp - self.cyl_point[w])
-                ref = self.cyl_point[w]
+                arm = rel + (r - 0.5 * ti.max(delta, 0.0)) * n    # axis point → contact point
+                v_wall = self.cyl_velocity[w] + (self.cyl_spin[w] * a).cross(arm)
+                ref = ti.cast(self.cyl_point[w], self.real)
                 mat = self.cyl_material[w]
         if ti.static(self.features.meshes > 0):
             if kind == 2:
@@ -168,23 +168,23 @@ class ForceKernels:
                     if self.tri_mesh[t] == w:
                         c = closest_on_triangle(x, self.tri[t, 0] + off, self.tri[t, 1] + off,
                                                 self.tri[t, 2] + off)
-                        d2 = (c - x).norm_sqr()
+                        d2 = ti.cast((c - x).norm_sqr(), self.real)
                         if d2 < best:
                             best = d2
                             best_c = c
                 if best < 1e299 and best > 0.0:
                     dist = ti.sqrt(best)
                     delta = r - dist
-                    n = (best_c - x) / dist
+                    n = ti.cast(best_c - x, self.real) / dist
                 v_wall = self.mesh_velocity[w]
-                ref = self.mesh_origin[w] + off
+                ref = ti.cast(self.mesh_origin[w] + off, self.real)
                 mat = self.mesh_material[w]
         return delta, n, v_wall, ref, mat
 
     @ti.func
     def wall_reference(self, g):
         """Reference point (m) of wall g, about which its moment is taken."""
-        ref = ti.Vector([0.0, 0.0, 0.0])
+        ref = ti.Vector([0.0, 0.0, 0.0], dt=self.preal)
         kind = self.wall_kind[g]
         w = self.wall_local[g]
         if ti.static(self.features.planes > 0):

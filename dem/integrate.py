@@ -69,7 +69,7 @@ class IntegratorKernels:
         thr = 0.5 * self.skin
         if ti.static(self.features.meshes > 0):
             for m in ti.static(range(self.features.meshes)):
-                thr = ti.min(thr, self.skin - (self.mesh_disp[m] - self.mesh_disp_ref[m]).norm())
+                thr = ti.min(thr, self.skin - ti.cast((self.mesh_disp[m] - self.mesh_disp_ref[m]).norm(), self.real))
         if thr <= 0.0:
             self.rebuild_flag[None] = 1
         thr2 = thr * thr

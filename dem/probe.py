@@ -49,7 +49,8 @@ class ProbeKernels:
                     if ti.static(self.features.rolling):
                         m = self.went_mr[k]
                     self.wall_force[g] -= f
-                    self.wall_moment[g] -= (self.pos[i] + self.went_branch[k] - self.wall_reference(g)).cross(f) + m
+                    lever = ti.cast(self.pos[i] - self.wall_reference(g), self.real) + self.went_branch[k]
+                    self.wall_moment[g] -= lever.cross(f) + m
 
     @ti.func
     def _block(self, b):
@@ -73,7 +74,7 @@ class ProbeKernels:
                 for k in range(self.row_start[i], self.row_start[i + 1]):
                     j = self.nbr[k]
                     rj = self.radius[j]
-                    dvec = self.pos[j] - self.pos[i]
+                    dvec = ti.cast(self.pos[j] - self.pos[i], self.real)
                     dist = dvec.norm()
                     delta = ri + rj - dist
                     if ti.static(self.features.bond_links):
@@ -122,7 +123,7 @@ class ProbeKernels:
                 for k in range(self.row_start[i], self.row_start[i + 1]):
                     j = self.nbr[k]
                     rj = self.radius[j]
-                    delta = ri + rj - (self.pos[j] - self.pos[i]).norm()
+                    delta = ri + rj - ti.cast(self.pos[j] - self.pos[i], self.real).norm()
                     if delta > 0.0:
                         m_eff = mi * self.mass[j] / (mi + self.mass[j])
                         law = self.laws[self.material[i], self.material[j]]

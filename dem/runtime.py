@@ -21,7 +21,7 @@ from .errors import ConfigError
 @dataclass(frozen=True)
 class RuntimeConfig:
     arch: str = "cpu"            # "cpu" or "cuda"
-    precision: str = "f64"       # "f64" or "f32"
+    precision: str = "f64"       # "f64", "f32" or "mixed" (f64 positions, f32 everything else)
     deterministic: bool = False  # one CPU thread: bit-identical reruns
     debug: bool = False
 
@@ -31,13 +31,23 @@ _backend: str | None = None
 _generation = 0
 
 
+PRECISIONS = ("f64", "f32", "mixed")
+
+
 def real_type(precision: str):
-    """Taichi float type for a precision name."""
+    """Taichi float type of the contact arithmetic, forces, velocities and histories."""
     if precision == "f64":
         return ti.f64
-    if precision == "f32":
+    if precision in ("f32", "mixed"):
         return ti.f32
-    raise ConfigError("simulation.precision", precision, 'allowed: "f64" or "f32"')
+    raise ConfigError("simulation.precision", precision, 'allowed: "f64", "f32" or "mixed"')
+
+
+def position_type(precision: str):
+    """Taichi float type of absolute positions (balls, clump centroids, walls): f64 in
+    "mixed", so a step's displacement is not lost in the round-off of the position."""
+    real_type(precision)
+    return ti.f32 if precision == "f32" else ti.f64
 
 
 def ensure(cfg: RuntimeConfig) -> str:

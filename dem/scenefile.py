@@ -38,7 +38,7 @@ SIM = {
     "steps": Key("int", None, "-", "number of time steps to run (give duration or steps)"),
     "gravity": Key("vec3", [0.0, 0.0, -9.81], "m/s²", "gravitational acceleration"),
     "local_damping": Key("float", 0.0, "-", "PFC local damping coefficient α, 0 ≤ α < 1 (PFC default 0.7)"),
-    "precision": Key("str", "f64", "-", "floating-point precision of the engine", ("f64", "f32")),
+    "precision": Key("str", "f64", "-", "floating-point precision of the engine (mixed: f64 positions, f32 contact arithmetic)", ("f64", "f32", "mixed")),
     "arch": Key("str", "cpu", "-", "where kernels run; cuda falls back to the CPU without a GPU", ("cpu", "cuda")),
     "deterministic": Key("bool", False, "-", "one CPU thread: bit-identical reruns and resumes"),
     "skin": Key("float", None, "m", "Verlet-list skin (default 0.2 × mean ball radius)"),

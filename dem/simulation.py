@@ -33,7 +33,9 @@ class Settings:
     safety: fraction of the critical step used when dt = "auto" (-), 0 < safety ≤ 1.
     gravity: acceleration (m/s²).
     local_damping: PFC local damping coefficient α (-), 0 ≤ α < 1 (PFC's default is 0.7).
-    precision: "f64" or "f32"; arch: "cpu" or "cuda" (falls back to the CPU).
+    precision: "f64", "f32" or "mixed" (positions of balls, clumps and walls in f64, the
+    contact arithmetic, velocities, forces and histories in f32); arch: "cpu" or "cuda"
+    (falls back to the CPU).
     deterministic: one CPU thread, bit-identical reruns and resumes.
     skin: Verlet-list skin (m); None → 0.2 × the mean ball radius.
     energy: track the energy terms (needed by energy:* recorders).
@@ -135,7 +137,7 @@ class Simulation:
     def _new_engine(self, caps):
         real = runtime.real_type(self.settings.precision)
         return Engine(self.model, real, self.gravity, self.skin, caps, self.settings.parallel,
-                      self.settings.grid_levels)
+                      self.settings.grid_levels, position_real=runtime.position_type(self.settings.precision))
 
     def rebuild(self) -> None:
         """Rebuild the neighbour lists, growing any table that is too small."""

@@ -35,12 +35,15 @@ _SMALL_FIELDS = ["plane_point", "plane_velocity", "cyl_point", "cyl_velocity", "
                  "mesh_disp", "mesh_velocity", "mesh_disp_ref", "wall_force", "wall_moment"]
 
 
-def allocate(e, model, caps: Capacities, real) -> None:
-    """Create the fields of engine ``e`` for ``model`` (sizes fixed for the scene's life)."""
+def allocate(e, model, caps: Capacities, real, position_real=None) -> None:
+    """Create the fields of engine ``e`` for ``model`` (sizes fixed for the scene's life).
+    ``real``: contact arithmetic, velocities, forces, histories; ``position_real``: absolute
+    positions of balls, clumps and walls (default ``real``)."""
     n = max(model.n_balls, 1)
     w = model.walls
     vec = ti.types.vector(3, real)
-    e.real, e.vec3 = real, vec
+    preal = position_real or real
+    e.real, e.vec3, e.preal = real, vec, preal
     e.n_balls = model.n_balls
     e.caps = caps
     # static per ball
@@ -50,7 +53,7 @@ def allocate(e, model, caps: Capacities, real) -> None:
     e.ball_id = ti.field(ti.i32, n)
     e.slot_of = ti.field(ti.i32, n)
     e.perm = ti.field(ti.i32, n)
-    e.tmp_vec = ti.Vector.field(3, real, n)
+    e.tmp_vec = ti.Vector.field(3, preal, n)      # holds positions while balls are re-sorted
     e.tmp_real = ti.field(real, n)
     e.tmp_int = ti.field(ti.i32, n)
     # dynamic per ball
@@ -59,7 +62,8 @@ def allocate(e, model, caps: Capacities, real) -> None:
     # few address streams of a row stay within what the hardware prefetcher follows.
     # Velocities predicted at the end of the step, for dashpots, exist in viscous scenes only.
     viscous = model.features.viscous
-    e.pos, e.vel, e.omega = (ti.Vector.field(3, real) for _ in range(3))
+    e.pos = ti.Vector.field(3, preal)
+    e.vel, e.omega = (ti.Vector.field(3, real) for _ in range(2))
     e.radius, e.mass = ti.field(real), ti.field(real)
     e.material = ti.field(ti.i32)
     record = [e.pos, e.vel, e.omega]
@@ -70,8 +74,9 @@ def allocate(e, model, caps: Capacities, real) -> None:
     if not viscous:
         e.vel_pred = ti.Vector.field(3, real, 1)
         e.omega_pred = ti.Vector.field(3, real, 1)
-    for name in ("force", "torque", "ref_pos"):
+    for name in ("force", "torque"):
         setattr(e, name, ti.Vector.field(3, real, n))
+    e.ref_pos = ti.Vector.field(3, preal, n)
     # constant external body force per ball (N), only in scenes that use one
     e.body_force = ti.Vector.field(3, real, n if model.features.body_forces else 1)
     # rigid clumps: members are balls; each clump integrates its centroid and orientation.
@@ -81,7 +86,7 @@ def allocate(e, model, caps: Capacities, real) -> None:
     e.n_clumps = model.n_clumps if clumps else 0
     e.ball_clump = ti.field(ti.i32, n if clumps else 1)
     e.member_offset = ti.Vector.field(3, real, n if clumps else 1)
-    e.clump_pos = ti.Vector.field(3, real, nc)        # centroid (m)
+    e.clump_pos = ti.Vector.field(3, preal, nc)       # centroid (m)
     e.clump_vel = ti.Vector.field(3, real, nc)        # m/s
     e.clump_quat = ti.Vector.field(4, real, nc)       # body → world, (w, x, y, z)
     e.clump_L = ti.Vector.field(3, real, nc)          # world angular momentum (kg·m²/s)
@@ -103,7 +108,7 @@ def allocate(e, model, caps: Capacities, real) -> None:
     e.cell_fill = ti.field(ti.i32, caps.cells)
     e.cell_balls = ti.field(ti.i32, n)
     e.ball_cell = ti.field(ti.i32, n)
-    e.grid_lo = ti.Vector.field(3, real, ())
+    e.grid_lo = ti.Vector.field(3, preal, ())
     e.grid_h = ti.field(real, ())
     e.grid_dims = ti.Vector.field(3, ti.i32, ())
     # half neighbour list (CSR) and its contact history; *_new are the rebuild buffers
@@ -147,12 +152,12 @@ def allocate(e, model, caps: Capacities, real) -> None:
         setattr(e, "went_force" + suffix, ti.Vector.field(3, real, cw))    # force on the ball (N)
         setattr(e, "went_branch" + suffix, ti.Vector.field(3, real, cw))   # centre → contact (m)
     npl, ncy, nme = max(len(w.plane_point), 1), max(len(w.cyl_point), 1), max(len(w.mesh_origin), 1)
-    e.plane_point = ti.Vector.field(3, real, npl)
+    e.plane_point = ti.Vector.field(3, preal, npl)
     e.plane_normal = ti.Vector.field(3, real, npl)
     e.plane_velocity = ti.Vector.field(3, real, npl)
     e.plane_material = ti.field(ti.i32, npl)
     e.plane_gid = ti.field(ti.i32, npl)
-    e.cyl_point = ti.Vector.field(3, real, ncy)
+    e.cyl_point = ti.Vector.field(3, preal, ncy)
     e.cyl_axis = ti.Vector.field(3, real, ncy)
     e.cyl_radius = ti.field(real, ncy)
     e.cyl_length = ti.field(real, ncy)
@@ -164,11 +169,11 @@ def allocate(e, model, caps: Capacities, real) -> None:
     e.cyl_gid = ti.field(ti.i32, ncy)
     ntri = max(len(w.mesh_triangles), 1)
     e.n_triangles = len(w.mesh_triangles)
-    e.tri = ti.Vector.field(3, real, (ntri, 3))
+    e.tri = ti.Vector.field(3, preal, (ntri, 3))
     e.tri_mesh = ti.field(ti.i32, ntri)
-    e.mesh_origin = ti.Vector.field(3, real, nme)
-    e.mesh_disp = ti.Vector.field(3, real, nme)
-    e.mesh_disp_ref = ti.Vector.field(3, real, nme)
+    e.mesh_origin = ti.Vector.field(3, preal, nme)
+    e.mesh_disp = ti.Vector.field(3, preal, nme)
+    e.mesh_disp_ref = ti.Vector.field(3, preal, nme)
     e.mesh_velocity = ti.Vector.field(3, real, nme)
     e.mesh_material = ti.field(ti.i32, nme)
     e.mesh_gid = ti.field(ti.i32, nme)

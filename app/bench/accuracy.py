@@ -66,7 +66,7 @@ def _test3(safety, precision):
     return abs(sim.ball_vector(0, "velocity")[2] / v / e - 1), wall, sim.step_count
 
 
-def accuracy(safeties=SAFETIES, precisions=("f64", "f32"), packing: bool = True) -> dict:
+def accuracy(safeties=SAFETIES, precisions=("f64", "f32", "mixed"), packing: bool = True) -> dict:
     """Rows per precision and safety factor: Chung & Ooi tests 1 and 3 and (``packing``) the
     settled polydisperse packing of ``packing_accuracy``."""
     rows = []
@@ -93,12 +93,12 @@ def accuracy(safeties=SAFETIES, precisions=("f64", "f32"), packing: bool = True)
 
 def report(res: dict) -> str:
     packing = any("packing_position_error" in r for r in res["rows"])
-    head = f"{'prec':>4} {'safety':>6} {'test 1 peak F err':>17} {'steps':>6} {'test 3 e err':>12} {'steps':>6}"
+    head = f"{'prec':>5} {'safety':>6} {'test 1 peak F err':>17} {'steps':>6} {'test 3 e err':>12} {'steps':>6}"
     if packing:
         head += f" {'packing x err/r':>15} {'packing F err':>13}"
     lines = [head]
     for r in res["rows"]:
-        line = (f"{r['precision']:>4} {r['safety']:>6.2f} {r['test1_peak_force_error'] * 100:>16.3f}% "
+        line = (f"{r['precision']:>5} {r['safety']:>6.2f} {r['test1_peak_force_error'] * 100:>16.3f}% "
                 f"{r['test1_steps']:>6} {r['test3_restitution_error'] * 100:>11.3f}% {r['test3_steps']:>6}")
         if packing:
             line += f" {r['packing_position_error']:>15.2e} {r['packing_force_error'] * 100:>12.3f}%"
@@ -114,7 +114,7 @@ def plot(res: dict, path: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(6, 4))
-    for prec, style in (("f64", "-o"), ("f32", "--s")):
+    for prec, style in (("f64", "-o"), ("f32", "--s"), ("mixed", ":^")):
         rows = [r for r in res["rows"] if r["precision"] == prec]
         if not rows:
             continue

@@ -73,7 +73,7 @@ def add_subcommand(sub) -> None:
     t.add_argument("--phases", action="store_true",
                    help="after the timed runs, time each phase of the step (kick, contacts, final kick) alone")
     t.add_argument("--cores", type=int, default=2, help="MPI ranks for the peer (default 2)")
-    t.add_argument("--precision", choices=["f64", "f32"], default="f64")
+    t.add_argument("--precision", choices=["f64", "f32", "mixed"], default="f64")
     t.add_argument("--json", help="write the figures to this JSON file")
     t.set_defaults(func=_throughput)
     p = bs.add_parser("polydisperse", help="settling bed with radii over a factor 10 against a monodisperse one")
