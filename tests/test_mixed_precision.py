@@ -3,7 +3,6 @@
 f32 positions lose a step's displacement once it falls below the round-off of the position
 (about 6e-8 of it); mixed keeps f64 positions, so a slow creep far from the origin is
 integrated exactly while contacts run at f32 speed."""
-import glob
 import math
 import os
 

@@ -142,11 +142,11 @@ def throughput(sizes, steps: int, peer: str | None = None, precision: str = "f64
         out["peer"] = {"name": "liggghts", "runs": []}
     for n in sizes:
         turns = []
-        between = None
-        if peer == "liggghts":
-            def between(k, n=n):
-                turns.append(run_liggghts(n, steps, cores))
-        r = run_mastic(n, steps, precision, repeat=repeat, between=between, phases=phases)
+
+        def peer_turn(k, n=n):
+            turns.append(run_liggghts(n, steps, cores))
+        r = run_mastic(n, steps, precision, repeat=repeat, between=peer_turn if peer == "liggghts" else None,
+                       phases=phases)
         out["runs"].append(r)
         if peer == "liggghts":
             good = [(m, lg) for m, lg in zip(r["repeats"], turns) if "particle_steps_per_second" in lg]
