@@ -71,3 +71,14 @@ def test_polydisperse_benchmark_writes_its_figures(tmp_path):
             assert r[key] > 0
         assert r["rebuilds"] >= 0 and 0 <= r["rebuild_time"] <= r["wall_time"]
     assert res["cost_ratio"] > 0 and res["target_cost_ratio"] == 2.0
+
+
+def test_agreement_benchmark_compares_two_backends_ball_by_ball(tmp_path):
+    """Two CPU processes of the perturbed lattice (serial below 15 000 balls) agree to the
+    last bit; the benchmark maps balls by scene index, not storage slot."""
+    out = tmp_path / "a.json"
+    assert main(["bench", "agreement", "--arch", "cpu", "--n", "1000", "--steps", "50", "--json", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert res["backends"] == ["cpu", "cpu"] and res["n"] == 1000
+    assert res["max_position_difference_over_radius"] == 0.0
+    assert res["max_velocity_difference_over_max_speed"] == 0.0

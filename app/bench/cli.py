@@ -15,7 +15,7 @@ def _throughput(args) -> int:
     if args.repeat < 1:
         raise ConfigError("--repeat", args.repeat, "must be ≥ 1")
     res = throughput(sizes, args.steps, peer=args.peer, precision=args.precision, cores=args.cores,
-                     repeat=args.repeat, phases=args.phases)
+                     repeat=args.repeat, phases=args.phases, arch=args.arch)
     print(report(res))
     if args.json:
         write_json(args.json, res)
@@ -61,6 +61,20 @@ def _compile(args) -> int:
     return 0
 
 
+def _agreement(args) -> int:
+    from .agreement import agreement, report
+    from .throughput import write_json
+    if args.n < 8:
+        raise ConfigError("--n", args.n, "must be ≥ 8 balls")
+    if args.steps < 1:
+        raise ConfigError("--steps", args.steps, "must be ≥ 1")
+    res = agreement(args.arch, args.precision, args.n, args.steps)
+    print(report(res))
+    if args.json:
+        write_json(args.json, res)
+    return 1 if "error" in res else 0
+
+
 def add_subcommand(sub) -> None:
     b = sub.add_parser("bench", help="benchmarks (figures printed and written as JSON)")
     bs = b.add_subparsers(dest="bench", required=True)
@@ -74,6 +88,7 @@ def add_subcommand(sub) -> None:
                    help="after the timed runs, time each phase of the step (kick, contacts, final kick) alone")
     t.add_argument("--cores", type=int, default=2, help="MPI ranks for the peer (default 2)")
     t.add_argument("--precision", choices=["f64", "f32", "mixed"], default="f64")
+    t.add_argument("--arch", choices=["cpu", "cuda"], default="cpu", help="backend (cuda falls back to the CPU without a GPU)")
     t.add_argument("--json", help="write the figures to this JSON file")
     t.set_defaults(func=_throughput)
     p = bs.add_parser("polydisperse", help="settling bed with radii over a factor 10 against a monodisperse one")
@@ -87,6 +102,13 @@ def add_subcommand(sub) -> None:
     a.add_argument("--json")
     a.add_argument("--png", help="write the error-against-time plot here")
     a.set_defaults(func=_accuracy)
+    g = bs.add_parser("agreement", help="the same short run on the CPU and on CUDA, compared ball by ball")
+    g.add_argument("--arch", choices=["cpu", "cuda"], default="cuda", help="backend compared with the CPU (default cuda)")
+    g.add_argument("--precision", choices=["f64", "f32", "mixed"], default="f64")
+    g.add_argument("--n", type=int, default=8000, help="balls of the perturbed lattice (default 8 000)")
+    g.add_argument("--steps", type=int, default=500, help="time steps (default 500)")
+    g.add_argument("--json", help="write the figures to this JSON file")
+    g.set_defaults(func=_agreement)
     c = bs.add_parser("compile", help="cold and warm (offline cache) start-up time of a typical scene")
     c.add_argument("--json")
     c.set_defaults(func=_compile)

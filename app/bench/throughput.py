@@ -131,7 +131,7 @@ def run_liggghts(n: int, steps: int, cores: int = 2) -> dict:
 
 
 def throughput(sizes, steps: int, peer: str | None = None, precision: str = "f64", cores: int = 2,
-               repeat: int = 3, phases: bool = False) -> dict:
+               repeat: int = 3, phases: bool = False, arch: str = "cpu") -> dict:
     """Benchmark result: {"runs": [...], "peer": {...}} (see the issue for the keys).
 
     With a peer, the two codes take turns ``repeat`` times per size and the ratio is the
@@ -145,7 +145,7 @@ def throughput(sizes, steps: int, peer: str | None = None, precision: str = "f64
 
         def peer_turn(k, n=n):
             turns.append(run_liggghts(n, steps, cores))
-        r = run_mastic(n, steps, precision, repeat=repeat, between=peer_turn if peer == "liggghts" else None,
+        r = run_mastic(n, steps, precision, arch, repeat=repeat, between=peer_turn if peer == "liggghts" else None,
                        phases=phases)
         out["runs"].append(r)
         if peer == "liggghts":
@@ -170,11 +170,22 @@ def machine() -> dict:
             cpu = next((l.split(":", 1)[1].strip() for l in fh if l.startswith("model name")), "")
     except OSError:
         pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version()}
+    gpu = ""
+    smi = shutil.which("nvidia-smi")
+    if smi:
+        try:
+            gpu = subprocess.run([smi, "--query-gpu=name", "--format=csv,noheader"], capture_output=True,
+                                 text=True, timeout=30).stdout.strip().splitlines()[0]
+        except (OSError, subprocess.SubprocessError, IndexError):
+            gpu = ""
+    return {"cpu": cpu, "cores": os.cpu_count(), "gpu": gpu, "python": platform.python_version()}
 
 
 def report(res: dict) -> str:
-    lines = [f"machine: {res['machine']['cpu']} ({res['machine']['cores']} cores)",
+    gpu = res["machine"].get("gpu")
+    backend = res["runs"][0]["backend"] if res["runs"] else "cpu"
+    lines = [f"machine: {res['machine']['cpu']} ({res['machine']['cores']} cores)" + (f", GPU {gpu}" if gpu else "")
+             + f"; backend {backend}, {res['runs'][0]['precision'] if res['runs'] else ''}",
              f"{'N':>9} {'steps':>6} {'particle-steps/s':>17} {'rebuilds':>8} {'B/particle':>10}"
              + ("  LIGGGHTS p-s/s   ratio" if "peer" in res else "")]
     for k, r in enumerate(res["runs"]):
