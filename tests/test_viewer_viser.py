@@ -50,9 +50,12 @@ def test_scene_tree_and_recording_of_a_live_run(tmp_path):
         assert s.wait_state("running", 120)
         v.start_recording()
         t0 = time.perf_counter()
+        drawn0 = v.frames_drawn
         # wait for a forming bed (100 chain segments), not the first bounce, so the paused
-        # frame has contacts however slowly a loaded machine runs the pour
-        while not (v.frame is not None and sum(len(b.force) for b in v.frame.chains) >= 100):
+        # frame has contacts however slowly a loaded machine runs the pour, and for a dozen
+        # frames drawn into the recording (about 0.6 s at 20 Hz; longer on a loaded machine)
+        while not (v.frame is not None and sum(len(b.force) for b in v.frame.chains) >= 100
+                   and v.frames_drawn - drawn0 >= 12):
             assert time.perf_counter() - t0 < 120, "no bed of contacts yet"
             time.sleep(0.1)
         time.sleep(max(0.0, 2.0 - (time.perf_counter() - t0)))
@@ -79,7 +82,7 @@ def test_scene_tree_and_recording_of_a_live_run(tmp_path):
         path = v.stop_recording(str(out))
         assert not v.recording and path == str(out)
     try:
-        s.drive(script, timeout=60)
+        s.drive(script, timeout=180)
     finally:
         v.close()
     rec = recording.load(str(out))
