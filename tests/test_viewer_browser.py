@@ -68,7 +68,9 @@ COUNT_JS = """async ([b64, box]) => {
 @pytest.fixture
 def viewer_process():
     port = free_port()
-    cmd = view_command() + ["--balls", str(BALLS), "--duration", "60", "--port", str(port), "--rate", "4"]
+    # normal priority for the drawing threads: every core runs a test worker
+    cmd = view_command() + ["--balls", str(BALLS), "--duration", "60", "--port", str(port), "--rate", "4",
+                            "--viewer-priority", "normal"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     lines: queue.Queue = queue.Queue()
     log: list[str] = []

@@ -12,11 +12,14 @@ from dem.errors import ConfigError
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCENE = os.path.join(ROOT, "assets", "scenes", "chung_ooi_1_glass.toml")
+# drawing threads at normal priority: every core runs a test worker, and the default idle
+# class would leave them no CPU, so waits for a drawn frame would time out
+NICE = 0
 
 
 def demo_session(rate=10.0, autostart=True, **params):
     """A session (demo, 300 balls, long enough never to finish) with a null viewer."""
-    v = NullViewer()
+    v = NullViewer(nice=NICE)
     p = DemoProtocol(**({"balls": 300, "duration": 50.0} | params))
     return RunSession(p, v, rate=rate, autostart=autostart, sources=sources()), v
 
@@ -117,7 +120,7 @@ def test_parameters_are_edited_before_start_and_locked_while_running():
 def test_a_scene_file_runs_to_the_end_with_its_recorders():
     proto = SceneFileProtocol(SCENE)
     assert [p.name for p in proto.params][:1] in (["duration"], ["steps"])
-    v = NullViewer()
+    v = NullViewer(nice=NICE)
     s = RunSession(None, v, rate=50.0, sources=sources(SCENE))
 
     def script(s):
@@ -168,7 +171,7 @@ class MovingFloor(DemoProtocol):
 
 def test_a_protocol_plugs_into_the_session_and_moves_its_walls():
     proto = MovingFloor(balls=100, duration=1.0)
-    v = NullViewer()
+    v = NullViewer(nice=NICE)
     s = RunSession(proto, v, rate=20.0, autostart=True)
 
     def script(s):
@@ -192,7 +195,7 @@ class Broken(DemoProtocol):
 
 
 def test_a_failing_build_is_an_error_state_with_the_message():
-    v = NullViewer()
+    v = NullViewer(nice=NICE)
     s = RunSession(Broken(), v, autostart=True)
 
     def script(s):

@@ -25,7 +25,7 @@ def test_binds_to_loopback_and_reports_the_port_it_got():
     busy.listen(1)
     port = busy.getsockname()[1]
     try:
-        v = ViserViewer(port=port, gui=False)
+        v = ViserViewer(port=port, gui=False, nice=0)
         try:
             assert v.server.get_host() == "127.0.0.1"
             assert v.port != port and v.port == v.server.get_port()
@@ -36,13 +36,13 @@ def test_binds_to_loopback_and_reports_the_port_it_got():
     finally:
         busy.close()
     with pytest.warns(RuntimeWarning, match="anyone who can reach"):
-        v = ViserViewer(host="127.0.0.2", port=port, gui=False)
+        v = ViserViewer(host="127.0.0.2", port=port, gui=False, nice=0)
     v.close()
     gc.collect()
 
 
 def test_scene_tree_and_recording_of_a_live_run(tmp_path):
-    v = ViserViewer(port=8200, gui=True)
+    v = ViserViewer(port=8200, gui=True, nice=0)   # normal priority: every core runs a test worker
     s = RunSession(DemoProtocol(balls=200, duration=5.0), v, rate=20.0, autostart=True)
     out = tmp_path / "run.viser"
 

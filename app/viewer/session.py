@@ -242,8 +242,7 @@ class RunSession:
             return self.state
         if k == "pause":
             if s == "running":
-                self._set_state("paused")
-                self._publish()
+                self._enter("paused")
             return self.state
         if k == "resume":
             if s == "paused" or (s == "ready" and not self.dirty):
@@ -258,13 +257,13 @@ class RunSession:
                 if n > 0:
                     self._guard(lambda: self._advance(n, budgeted=True))
                 if self.state in ("ready", "paused"):
-                    self._set_state("paused" if not self._finished() else "finished")
-                self._publish()
+                    self._enter("paused" if not self._finished() else "finished")
+                else:
+                    self._publish()
             return self.state
         if k == "stop":
             if s in ("running", "paused", "ready"):
-                self._set_state("stopped")
-                self._publish()
+                self._enter("stopped")
             return self.state
         raise ValueError(f"unknown command {k!r}")
 
@@ -280,6 +279,12 @@ class RunSession:
                     self._publish()
                 except Exception:
                     pass
+
+    def _enter(self, state: str) -> None:
+        """Publish the snapshot of a new state, then announce the state: whoever waits for
+        it finds that snapshot already in the viewers' mailboxes."""
+        self._publish(state=state)
+        self._set_state(state)
 
     def _set_state(self, state: str) -> None:
         if self.sim is not None and self.protocol is not None:
@@ -319,8 +324,7 @@ class RunSession:
         for v in self.viewers:
             v.open(info)
         self.message = self.protocol.describe()
-        self._set_state("ready")
-        self._publish()
+        self._enter("ready")
 
     def _finished(self) -> bool:
         left = self.protocol.remaining_steps(self.sim)
@@ -344,8 +348,7 @@ class RunSession:
         # the step count is final before anyone woken by the state change reads it
         self.step = self.sim.step_count
         self.sim_time = self.sim.time
-        self._set_state("finished")
-        self._publish()
+        self._enter("finished")
 
     def _advance(self, n: int, budgeted: bool = False) -> None:
         sim = self.sim
@@ -373,7 +376,7 @@ class RunSession:
         # stop the chunk when a command waits (not during a "step": it runs to its end)
         return (not self._budgeted) and not self._q.empty()
 
-    def _publish(self, now: float | None = None) -> None:
+    def _publish(self, now: float | None = None, state: str | None = None) -> None:
         if self.sim is None or self._capture is None:
             return
         now = _time.perf_counter() if now is None else now
@@ -383,7 +386,7 @@ class RunSession:
         sim = self.sim
         left = self.protocol.remaining_steps(sim)
         total = None if left is None else sim.step_count + left
-        snap = self._capture(state=self.state, message=self.message, done=sim.step_count, total=total,
+        snap = self._capture(state=state or self.state, message=self.message, done=sim.step_count, total=total,
                              rate=self.rate_measured)
         self.step = snap.step
         self.sim_time = snap.time
