@@ -333,7 +333,7 @@ class BroadphaseKernels:
         for i in range(self.n_balls):
             cnt = 0
             for g in range(self.n_walls):
-                delta, n, v, ref, mat = self.wall_geometry(i, g)
+                delta, n, v, mat = self.wall_geometry(i, g)
                 if delta > -skin:
                     cnt += 1
             self.wcount[i] = cnt
@@ -355,7 +355,7 @@ class BroadphaseKernels:
             o0 = self.wrow_start[self.perm[i]]
             o1 = self.wrow_start[self.perm[i] + 1]
             for g in range(self.n_walls):
-                delta, n, v, ref, mat = self.wall_geometry(i, g)
+                delta, n, v, mat = self.wall_geometry(i, g)
                 if delta > -skin:
                     zero = ti.Vector([0.0, 0.0, 0.0])
                     self.went_wall_new[k] = g

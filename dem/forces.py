@@ -121,7 +121,7 @@ class ForceKernels:
     @ti.func
     def wall_geometry(self, i, g):
         """Overlap (m, negative for a gap), unit normal from ball i to wall g, wall velocity
-        at the contact point (m/s), the wall's reference point (m) and its material."""
+        at the contact point (m/s) and its material (the reference point: ``wall_reference``)."""
         x = self.pos[i]
         r = self.radius[i]
         kind = self.wall_kind[g]
@@ -129,7 +129,6 @@ class ForceKernels:
         delta = -1e300
         n = ti.Vector([0.0, 0.0, 1.0])
         v_wall = ti.Vector([0.0, 0.0, 0.0])
-        ref = ti.Vector([0.0, 0.0, 0.0])
         mat = 0
         if ti.static(self.features.planes > 0):
             if kind == 0:
@@ -137,7 +136,6 @@ class ForceKernels:
                 delta = r - ti.cast(x - self.plane_point[w], self.real).dot(nrm)
                 n = -nrm
                 v_wall = self.plane_velocity[w]
-                ref = ti.cast(self.plane_point[w], self.real)
                 mat = self.plane_material[w]
         if ti.static(self.features.cylinders > 0):
             if kind == 1:
@@ -156,7 +154,6 @@ class ForceKernels:
                         n = -u
                 arm = rel + (r - 0.5 * ti.max(delta, 0.0)) * n    # axis point → contact point
                 v_wall = self.cyl_velocity[w] + (self.cyl_spin[w] * a).cross(arm)
-                ref = ti.cast(self.cyl_point[w], self.real)
                 mat = self.cyl_material[w]
         if ti.static(self.features.meshes > 0):
             if kind == 2:
@@ -177,9 +174,8 @@ class ForceKernels:
                     delta = r - dist
                     n = ti.cast(best_c - x, self.real) / dist
                 v_wall = self.mesh_velocity[w]
-                ref = ti.cast(self.mesh_origin[w] + off, self.real)
                 mat = self.mesh_material[w]
-        return delta, n, v_wall, ref, mat
+        return delta, n, v_wall, mat
 
     @ti.func
     def wall_reference(self, g):
@@ -208,7 +204,7 @@ class ForceKernels:
         t_acc = ti.Vector([0.0, 0.0, 0.0])
         for k in range(self.wrow_start[i], self.wrow_start[i + 1]):
             g = self.went_wall[k]
-            delta, n, v_wall, ref, mat = self.wall_geometry(i, g)
+            delta, n, v_wall, mat = self.wall_geometry(i, g)
             zero = ti.Vector([0.0, 0.0, 0.0])
             if delta > 0.0:
                 arm = ri - 0.5 * delta

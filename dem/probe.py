@@ -91,7 +91,7 @@ class ProbeKernels:
                         strain += self._strain(self.laws[self.material[i], self.material[j]], ri * rj / (ri + rj),
                                                delta, self.pair_xi[k], mr)
                 for k in range(self.wrow_start[i], self.wrow_start[i + 1]):
-                    delta, n, v, ref, mat = self.wall_geometry(i, self.went_wall[k])
+                    delta, n, v, mat = self.wall_geometry(i, self.went_wall[k])
                     if delta > 0.0:
                         mr = ti.Vector([0.0, 0.0, 0.0])
                         if ti.static(self.features.rolling):
@@ -130,7 +130,7 @@ class ProbeKernels:
                         fe, sn, st = spring(law, ri * rj / (ri + rj), delta, ti.static(self.features.linear), ti.static(self.features.hertz))
                         crit = ti.min(crit, self._crit(m_eff, sn, st))
                 for k in range(self.wrow_start[i], self.wrow_start[i + 1]):
-                    delta, n, v, ref, mat = self.wall_geometry(i, self.went_wall[k])
+                    delta, n, v, mat = self.wall_geometry(i, self.went_wall[k])
                     if delta > 0.0:
                         law = self.laws[self.material[i], mat]
                         fe, sn, st = spring(law, ri, delta, ti.static(self.features.linear), ti.static(self.features.hertz))

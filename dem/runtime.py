@@ -31,7 +31,7 @@ _backend: str | None = None
 _generation = 0
 
 
-PRECISIONS = ("f64", "f32", "mixed")
+PRECISIONS = ("f64", "f32", "mixed")   # "mixed": f64 absolute positions, f32 everything else
 
 
 def real_type(precision: str):
@@ -40,7 +40,7 @@ def real_type(precision: str):
         return ti.f64
     if precision in ("f32", "mixed"):
         return ti.f32
-    raise ConfigError("simulation.precision", precision, 'allowed: "f64", "f32" or "mixed"')
+    raise ConfigError("simulation.precision", precision, "allowed: " + ", ".join(f'"{p}"' for p in PRECISIONS))
 
 
 def position_type(precision: str):

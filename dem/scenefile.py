@@ -17,6 +17,7 @@ from .builder import SceneBuilder
 from .errors import ConfigError
 from .materials import Material
 from .measure import Region, region_from_config
+from .runtime import PRECISIONS
 from .simulation import Settings
 
 REQUIRED = object()
@@ -38,7 +39,7 @@ SIM = {
     "steps": Key("int", None, "-", "number of time steps to run (give duration or steps)"),
     "gravity": Key("vec3", [0.0, 0.0, -9.81], "m/s²", "gravitational acceleration"),
     "local_damping": Key("float", 0.0, "-", "PFC local damping coefficient α, 0 ≤ α < 1 (PFC default 0.7)"),
-    "precision": Key("str", "f64", "-", "floating-point precision of the engine (mixed: f64 positions, f32 contact arithmetic)", ("f64", "f32", "mixed")),
+    "precision": Key("str", "f64", "-", "floating-point precision of the engine (mixed: f64 positions, f32 contact arithmetic)", PRECISIONS),
     "arch": Key("str", "cpu", "-", "where kernels run; cuda falls back to the CPU without a GPU", ("cpu", "cuda")),
     "deterministic": Key("bool", False, "-", "one CPU thread: bit-identical reruns and resumes"),
     "skin": Key("float", None, "m", "Verlet-list skin (default 0.2 × mean ball radius)"),

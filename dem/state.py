@@ -123,10 +123,10 @@ def allocate(e, model, caps: Capacities, real, position_real=None) -> None:
     e.pair_mr = ti.Vector.field(3, real, rolling_pairs)
     e.pair_mr_new = ti.Vector.field(3, real, rolling_pairs)
     e.pair_force_new = ti.Vector.field(3, real, caps.pairs)
-    # the j side of each pair: its torque, and the transposed list (pairs where a ball is j),
-    # so each ball gathers its own forces and the force pass needs no atomics
     e.pair_xi = ti.Vector.field(3, real, caps.pairs)
     e.pair_force = ti.Vector.field(3, real, caps.pairs)       # on ball i (N)
+    # the j side of each pair: its torque, and the transposed list (pairs where a ball is j),
+    # so each ball gathers its own forces and the force pass needs no atomics
     e.pair_torque_j = ti.Vector.field(3, real, caps.pairs)    # on ball j (N·m)
     e.trow_start = ti.field(ti.i32, n + 1)
     e.tcount = ti.field(ti.i32, n)
