@@ -286,8 +286,12 @@ class BroadphaseKernels:
         for i in range(self.n_balls):
             self.ref_pos[i] = self.pos[i]
             self.tcount[i] = 0
+        # the transposed rows are filled through atomics: in a serial scene these loops run
+        # serially too, so the order of each row, and the partner-side sums, repeat exactly
+        ti.loop_config(serialize=self.serial)
         for k in range(total):
             ti.atomic_add(self.tcount[self.nbr[k]], 1)
+        ti.loop_config(serialize=True)
         for _ in range(1):
             s = 0
             for i in range(self.n_balls):
@@ -295,6 +299,7 @@ class BroadphaseKernels:
                 s += self.tcount[i]
                 self.tcount[i] = 0
             self.trow_start[self.n_balls] = s
+        ti.loop_config(serialize=self.serial)
         for i in range(self.n_balls):
             for k in range(self.row_start[i], self.row_start[i + 1]):
                 j = self.nbr[k]
@@ -302,6 +307,20 @@ class BroadphaseKernels:
                 self.tpairs[self.trow_start[j] + slot] = k
         self.n_pairs[None] = total
         self.rebuild_flag[None] = 0
+        self._index_pair_balls()
+
+    @ti.func
+    def _index_pair_balls(self):
+        """Each pair's row ball (the force pass runs over pairs, not rows)."""
+        ti.loop_config(serialize=self.serial)
+        for i in range(self.n_balls):
+            for k in range(self.row_start[i], self.row_start[i + 1]):
+                self.pair_ball[k] = i
+
+    @ti.kernel
+    def index_pair_balls(self):
+        """``_index_pair_balls`` after a restored list."""
+        self._index_pair_balls()
 
     @ti.kernel
     def _mesh_candidates(self, skin: ti.template()) -> ti.i32:

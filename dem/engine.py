@@ -145,15 +145,23 @@ def _grid_shape(model: Model, skin: float, rmax: float | None = None, n: int | N
 
 @ti.data_oriented
 class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ClumpKernels, ProbeKernels, BondKernels):
-    """Fields and kernels of one scene. ``skin`` (m) is the Verlet-list margin."""
+    """Fields and kernels of one scene. ``skin`` (m) is the Verlet-list margin; ``lanes``:
+    pairs per iteration of the force pass (default 4 on the CPU, 1 on a GPU)."""
 
     def __init__(self, model: Model, real, gravity, skin: float, caps: state_mod.Capacities | None = None,
-                 parallel: bool | None = None, levels: int | None = None, position_real=None):
+                 parallel: bool | None = None, levels: int | None = None, position_real=None,
+                 lanes: int | None = None):
         self.model = model
         self.features = model.features
         # a parallel task costs 60–100 µs to launch on a 2-core CPU and a step has ~10 of them:
         # below ~15 000 balls one thread is faster (dense lattice: 7.0e6 vs 3.1e6 p-s/s at 2 000)
         self.serial = (model.n_balls < SERIAL_BELOW) if parallel is None else not parallel
+        # pairs per iteration of the force pass: on the CPU four interleave their square
+        # roots and divisions and share SIMD registers (1.3–1.4 × the pass of one); a GPU
+        # thread is a lane already
+        self.lanes = int(lanes) if lanes else (4 if ti.lang.impl.current_cfg().arch == ti.cpu else 1)
+        # one material: its law is read once per group of pairs, not once per pair
+        self.n_materials = len(model.materials.materials)
         caps = caps or default_capacities(model, skin, levels)
         caps.skin = float(skin)
         # broad-phase levels (1: the plain dense grid); compiled in as a constant
@@ -308,6 +316,7 @@ class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ClumpKernels, P
 
     def restore(self, snap) -> None:
         state_mod.restore(self, snap)
+        self.index_pair_balls()
         if self.features.bonds:
             self._link_pairs()
 

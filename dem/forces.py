@@ -1,11 +1,14 @@
 """Force pass: ball–ball contacts over the half neighbour list, ball–wall contacts.
 
-Each phase is a ``ti.func`` whose loop becomes a parallel task when the step kernel
+The pair pass evaluates ``lanes`` pairs per iteration (4 on the CPU, 1 on a GPU, whose
+threads are lanes already) and leaves each pair's result in the pair table; every ball then
+gathers its own side (row, transposed row and wall contacts) in the final kick. Each phase is a ``ti.func`` whose loop becomes a parallel task when the step kernel
 inlines it. Features absent from the scene (friction, rolling, walls of a kind, two
 contact models, energy tracking) are removed at compile time with ``ti.static``.
 """
 import taichi as ti
 
+from .contact.lanes import scale, norm_sqr, cross, pick, column, one_lane
 from .contact.response import respond
 from .contact.springs import spring, normal_strain_energy
 from .walls import closest_on_triangle
@@ -23,100 +26,129 @@ class ForceKernels:
                        ti.static(self.features.linear), ti.static(self.features.hertz), ti.static(self.features.friction), ti.static(self.features.rolling))
 
     @ti.func
-    def _ball_contacts_of_row(self, i, dt):
-        """Contacts of ball i with its half-list partners: force (N) and torque (N·m) on i;
-        each pair keeps the force and torque on its partner for ``_partner_side``."""
-        xi_ = self.pos[i]
-        vi = self.vel[i]
-        wi = self.omega[i]
-        ri = self.radius[i]
-        mi = self.mass[i]
-        mat_i = self.material[i]
-        f_acc = ti.Vector([0.0, 0.0, 0.0])
-        t_acc = ti.Vector([0.0, 0.0, 0.0])
-        e_d = 0.0
-        e_f = 0.0
-        for k in range(self.row_start[i], self.row_start[i + 1]):
-            j = self.nbr[k]
-            dvec = ti.cast(self.pos[j] - xi_, self.real)   # positions may be f64 ("mixed")
-            dist = dvec.norm()
-            rj = self.radius[j]
-            delta = ri + rj - dist
-            if ti.static(self.features.bond_links):
-                if self._link_active(k):
-                    delta = -1.0   # an intact contact bond or Burgers link acts instead
-            if delta > 0.0 and dist > 0.0:
-                n = dvec * (1.0 / dist)
-                arm_i = ri - 0.5 * delta
-                arm_j = rj - 0.5 * delta
-                v_rel = vi + wi.cross(arm_i * n) - (self.vel[j] + self.omega[j].cross(-arm_j * n))
-                w_rel = wi - self.omega[j]
-                v_damp = v_rel
-                if ti.static(self.features.viscous):
-                    v_damp = (self.vel_pred[i] + self.omega_pred[i].cross(arm_i * n)
-                              - (self.vel_pred[j] + self.omega_pred[j].cross(-arm_j * n)))
-                mj = self.mass[j]
-                law = self.laws[mat_i, self.material[j]]
-                mr = ti.Vector([0.0, 0.0, 0.0])
-                if ti.static(self.features.rolling):
-                    mr = self.pair_mr[k]
-                force, moment, fn, xi, mr, ed, ef = self._respond(
-                    law, n, delta, ri * rj / (ri + rj), mi * mj / (mi + mj), v_rel, v_damp, w_rel,
-                    self.pair_xi[k], mr, dt)
-                self.pair_xi[k] = xi
-                if ti.static(self.features.rolling):
-                    self.pair_mr[k] = mr
-                self.pair_force[k] = force
-                self.pair_torque_j[k] = (arm_j * n).cross(force) - moment
-                f_acc += force
-                t_acc += (arm_i * n).cross(force) + moment
-                e_d += ed
-                e_f += ef
-            else:
-                zero = ti.Vector([0.0, 0.0, 0.0])
-                self.pair_xi[k] = zero
-                self.pair_force[k] = zero
-                self.pair_torque_j[k] = zero
-                if ti.static(self.features.rolling):
-                    self.pair_mr[k] = zero
-        if ti.static(self.features.energy):
-            self.energy_acc[i][E_DAMPING] += e_d
-            self.energy_acc[i][E_FRICTION] += e_f
-        return f_acc, t_acc
-
-    @ti.func
-    def _contact_forces(self, dt):
-        """One pass over the balls: each adds its half-list contacts and its wall contacts
-        to its own force and torque (only its row writes them: plain stores, no atomics)."""
+    def _pair_forces(self, dt, L: ti.template()):
+        """Ball–ball contacts over the half list, L pairs per iteration (see
+        ``contact.lanes``). Each pair keeps the force on its ball i (N), n × F (N), half its
+        overlap (m) and, when tracked, its dashpot and slider work (J); both balls gather
+        their sides from these in ``_ball_side`` (plain stores here, no atomics)."""
+        total = self.n_pairs[None]
         ti.loop_config(serialize=self.serial)
-        for i in range(self.n_balls):
-            f_acc, t_acc = self._ball_contacts_of_row(i, dt)
-            if ti.static(self.features.walls):
-                f_w, t_w = self._wall_contacts_of(i, dt)
-                f_acc += f_w
-                t_acc += t_w
-            self.force[i] = self.force[i] + f_acc
-            self.torque[i] = self.torque[i] + t_acc
+        for q in range((total + L - 1) // L):
+            # the last group's spare lanes repeat the last pair: same inputs, same stores
+            ks = ti.Vector([ti.min(q * L + l, total - 1) for l in ti.static(range(L))])
+            zero = ti.Matrix.zero(self.real, 3, L)
+            ii = ti.Vector([self.pair_ball[ks[l]] for l in ti.static(range(L))])
+            jj = ti.Vector([self.nbr[ks[l]] for l in ti.static(range(L))])
+            # positions may be f64 ("mixed"): the difference is taken before the cast
+            dvec = ti.Matrix.cols([ti.cast(self.pos[jj[l]] - self.pos[ii[l]], self.real) for l in ti.static(range(L))])
+            vi = ti.Matrix.cols([self.vel[ii[l]] for l in ti.static(range(L))])
+            vj = ti.Matrix.cols([self.vel[jj[l]] for l in ti.static(range(L))])
+            wi = ti.Matrix.cols([self.omega[ii[l]] for l in ti.static(range(L))])
+            wj = ti.Matrix.cols([self.omega[jj[l]] for l in ti.static(range(L))])
+            xi_h = ti.Matrix.cols([self.pair_xi[ks[l]] for l in ti.static(range(L))])
+            mr_h = zero
+            if ti.static(self.features.rolling):
+                mr_h = ti.Matrix.cols([self.pair_mr[ks[l]] for l in ti.static(range(L))])
+            ri = ti.Vector([self.radius[ii[l]] for l in ti.static(range(L))])
+            rj = ti.Vector([self.radius[jj[l]] for l in ti.static(range(L))])
+            mi = ti.Vector([self.mass[ii[l]] for l in ti.static(range(L))])
+            mj = ti.Vector([self.mass[jj[l]] for l in ti.static(range(L))])
+            linked = ti.Vector.zero(ti.i32, L)
+            if ti.static(self.features.bond_links):
+                # an intact contact bond or Burgers link acts instead
+                linked = ti.Vector([self._link_active(ks[l]) for l in ti.static(range(L))])
+            mat_i = ti.Vector.zero(ti.i32, L)
+            mat_j = ti.Vector.zero(ti.i32, L)
+            if ti.static(self.n_materials > 1):
+                mat_i = ti.Vector([self.material[ii[l]] for l in ti.static(range(L))])
+                mat_j = ti.Vector([self.material[jj[l]] for l in ti.static(range(L))])
+            law = self._lane_laws(mat_i, mat_j)
+            dist = ti.sqrt(norm_sqr(dvec))
+            delta = ri + rj - dist
+            contact = (delta > 0.0) & (dist > 0.0) & (linked == 0)
+            overlap = ti.select(contact, delta, 0.0)
+            n = scale(1.0 / ti.max(dist, 1e-30), dvec)
+            arm_i = ri - 0.5 * overlap
+            arm_j = rj - 0.5 * overlap
+            # ω_i × (arm_i n) + ω_j × (arm_j n): both contact points' spin velocities at once
+            v_rel = vi - vj + cross(scale(arm_i, wi) + scale(arm_j, wj), n)
+            v_damp = v_rel
+            if ti.static(self.features.viscous):
+                vpi = ti.Matrix.cols([self.vel_pred[ii[l]] for l in ti.static(range(L))])
+                vpj = ti.Matrix.cols([self.vel_pred[jj[l]] for l in ti.static(range(L))])
+                wpi = ti.Matrix.cols([self.omega_pred[ii[l]] for l in ti.static(range(L))])
+                wpj = ti.Matrix.cols([self.omega_pred[jj[l]] for l in ti.static(range(L))])
+                v_damp = vpi - vpj + cross(scale(arm_i, wpi) + scale(arm_j, wpj), n)
+            force, moment, fn, xi, mr, ed, ef = self._respond(
+                law, n, overlap, ri * rj / (ri + rj), mi * mj / (mi + mj), v_rel, v_damp, wi - wj,
+                xi_h, mr_h, dt)
+            force = pick(contact, force, zero)
+            xi = pick(contact, xi, zero)
+            nxf = cross(n, force)
+            for l in ti.static(range(L)):
+                k = ks[l]
+                self.pair_xi[k] = column(xi, l)
+                self.pair_force[k] = column(force, l)
+                self.pair_nxf[k] = column(nxf, l)
+                self.pair_half_overlap[k] = 0.5 * overlap[l]
+                if ti.static(self.features.rolling):
+                    self.pair_mr[k] = column(pick(contact, mr, zero), l)
+                if ti.static(self.features.energy):
+                    self.pair_work[k] = ti.Vector([ti.select(contact[l], ed[l], 0.0),
+                                                   ti.select(contact[l], ef[l], 0.0)])
 
     @ti.func
-    def _partner_side(self, j):
-        """Force (N) and torque (N·m) on ball j from the pairs where it is the partner,
-        gathered through the transposed list."""
+    def _lane_laws(self, mat_i, mat_j):
+        """The pair laws of a group of pairs: the one row of a one-material scene (read once
+        for all lanes), else ncol × L, a row per lane."""
+        if ti.static(self.n_materials == 1):
+            return self.laws[0, 0]
+        else:
+            law = ti.Matrix.zero(self.real, self.laws.n, mat_i.n)
+            for l in ti.static(range(mat_i.n)):
+                row = self.laws[mat_i[l], mat_j[l]]
+                for c in ti.static(range(self.laws.n)):
+                    law[c, l] = row[c]
+            return law
+
+    @ti.func
+    def _ball_side(self, i, dt):
+        """Force (N) and torque (N·m) on ball i from its contacts: its pairs as ball i (its
+        row), as partner (through the transposed list) and its wall contacts."""
+        ri = self.radius[i]
         f_acc = ti.Vector([0.0, 0.0, 0.0])
         t_acc = ti.Vector([0.0, 0.0, 0.0])
-        for q in range(self.trow_start[j], self.trow_start[j + 1]):
+        work = ti.Vector([0.0, 0.0])
+        for k in range(self.row_start[i], self.row_start[i + 1]):
+            f_acc += self.pair_force[k]
+            # (arm n) × F with the arm r − δ/2 of this ball
+            t_acc += (ri - self.pair_half_overlap[k]) * self.pair_nxf[k]
+            if ti.static(self.features.rolling):
+                t_acc += self.pair_mr[k]
+            if ti.static(self.features.energy):
+                work += self.pair_work[k]   # each pair's work is booked to its ball i
+        for q in range(self.trow_start[i], self.trow_start[i + 1]):
             k = self.tpairs[q]
             f_acc -= self.pair_force[k]
-            t_acc += self.pair_torque_j[k]
+            t_acc += (ri - self.pair_half_overlap[k]) * self.pair_nxf[k]
+            if ti.static(self.features.rolling):
+                t_acc -= self.pair_mr[k]
+        if ti.static(self.features.energy):
+            self.energy_acc[i][E_DAMPING] += work[0]
+            self.energy_acc[i][E_FRICTION] += work[1]
+        if ti.static(self.features.walls):
+            f_w, t_w = self._wall_contacts_of(i, dt)
+            f_acc += f_w
+            t_acc += t_w
         return f_acc, t_acc
 
     @ti.func
-    def _gather_partner_sides(self):
+    def _gather_ball_sides(self, dt):
         ti.loop_config(serialize=self.serial)
-        for j in range(self.n_balls):
-            f_acc, t_acc = self._partner_side(j)
-            self.force[j] = self.force[j] + f_acc
-            self.torque[j] = self.torque[j] + t_acc
+        for i in range(self.n_balls):
+            f_acc, t_acc = self._ball_side(i, dt)
+            self.force[i] = self.force[i] + f_acc
+            self.torque[i] = self.torque[i] + t_acc
 
     @ti.func
     def wall_geometry(self, i, g):
@@ -216,8 +248,11 @@ class ForceKernels:
                 mr = zero
                 if ti.static(self.features.rolling):
                     mr = self.went_mr[k]
-                force, moment, fn, xi, mr, ed, ef = self._respond(
-                    law, n, delta, ri, self.mass[i], v_rel, v_damp, wi, self.went_xi[k], mr, dt)
+                f1, m1, fn1, xi1, mr1, ed1, ef1 = self._respond(
+                    law, one_lane(n), ti.Vector([delta]), ti.Vector([ri]), ti.Vector([self.mass[i]]),
+                    one_lane(v_rel), one_lane(v_damp), one_lane(wi), one_lane(self.went_xi[k]), one_lane(mr), dt)
+                force, moment, xi, mr = column(f1, 0), column(m1, 0), column(xi1, 0), column(mr1, 0)
+                ed, ef = ed1[0], ef1[0]
                 self.went_xi[k] = xi
                 if ti.static(self.features.rolling):
                     self.went_mr[k] = mr

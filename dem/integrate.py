@@ -75,9 +75,9 @@ class IntegratorKernels:
         thr2 = thr * thr
         ti.loop_config(serialize=self.serial)
         for i in range(self.n_balls):
-            # the ball's side of the pairs where it is the partner joins its force here, in
-            # the same pass as its kick (one loop over the balls less per step)
-            f_j, t_j = self._partner_side(i)
+            # the ball's contacts (its sides of its pairs, its wall contacts) join its force
+            # here, in the same pass as its kick (no separate loop over the balls)
+            f_j, t_j = self._ball_side(i, dt)
             F = self.force[i] + f_j
             T = self.torque[i] + t_j
             if self._is_free(i):
@@ -107,7 +107,7 @@ class IntegratorKernels:
         """Advance by ``dt`` (s) with local damping ``alpha``; 1 if the list needs a rebuild."""
         self._kick_drift(dt)
         self._move_walls(dt)
-        self._contact_forces(dt)
+        self._pair_forces(dt, self.lanes)
         if ti.static(self.features.bonds):
             self._bond_forces(dt)
         self._final_kick(dt, alpha)
@@ -129,9 +129,9 @@ class IntegratorKernels:
         if ti.static(self.features.clumps):
             self._clump_prime_start()
         self._move_walls(0.0)
-        self._contact_forces(0.0)
+        self._pair_forces(0.0, self.lanes)
         if ti.static(self.features.bonds):
             self._bond_forces(0.0)
-        self._gather_partner_sides()
+        self._gather_ball_sides(0.0)
         if ti.static(self.features.clumps):
             self._clump_prime_end()

@@ -66,7 +66,11 @@ def ensure(cfg: RuntimeConfig) -> str:
         ti.reset()
     # fast_math: about 25 % faster force passes; non-finite values are therefore detected
     # on numpy copies (Simulation.check_health), never inside kernels
-    kwargs = dict(default_fp=real, default_ip=ti.i32, fast_math=True,
+    # cfg_optimization off: Taichi's control-flow passes grow with the square of a kernel's
+    # size and took most of the cold compile of the 4-lane force pass (step kernel 2.7 →
+    # 1.8 s); LLVM does the same store forwarding and dead-store removal, and the lattice
+    # step runs as fast without them (1.03 ×, 1.05 ×)
+    kwargs = dict(default_fp=real, default_ip=ti.i32, fast_math=True, cfg_optimization=False,
                   offline_cache=True, debug=cfg.debug, log_level=ti.WARN)
     if cfg.deterministic:
         kwargs["cpu_max_num_threads"] = 1

@@ -46,6 +46,9 @@ class Settings:
         from 15 000 balls, where it starts to pay for the task launches.
     grid_levels: levels of the broad-phase grid (balls binned by size, cells of each level's
         size); None: one per factor 2 of radius, at most 4 (one for a monodisperse scene).
+    lanes: ball pairs evaluated side by side per iteration of the force pass (1–8); None: 4
+        on the CPU (their square roots and divisions overlap and share SIMD registers), 1
+        on a GPU. The results do not depend on it beyond round-off.
     """
     dt: float | str = "auto"
     safety: float = 0.2
@@ -60,6 +63,7 @@ class Settings:
     body_forces: bool = False
     parallel: bool | None = None
     grid_levels: int | None = None
+    lanes: int | None = None
 
     def validate(self) -> None:
         if isinstance(self.dt, str):
@@ -73,6 +77,9 @@ class Settings:
             raise ConfigError("simulation.local_damping", self.local_damping, "must satisfy 0 ≤ α < 1")
         if self.skin is not None and not (float(self.skin) > 0):
             raise ConfigError("simulation.skin", self.skin, "must be > 0 (m)")
+        if self.lanes is not None and (isinstance(self.lanes, bool) or not isinstance(self.lanes, int)
+                                       or not 1 <= self.lanes <= 8):
+            raise ConfigError("simulation.lanes", self.lanes, "must be an integer from 1 to 8, or absent")
         g = np.asarray(self.gravity, float).reshape(-1)
         if g.shape != (3,) or not np.all(np.isfinite(g)):
             raise ConfigError("simulation.gravity", self.gravity, "must be 3 finite numbers (m/s²)")
@@ -137,7 +144,8 @@ class Simulation:
     def _new_engine(self, caps):
         real = runtime.real_type(self.settings.precision)
         return Engine(self.model, real, self.gravity, self.skin, caps, self.settings.parallel,
-                      self.settings.grid_levels, position_real=runtime.position_type(self.settings.precision))
+                      self.settings.grid_levels, position_real=runtime.position_type(self.settings.precision),
+                      lanes=self.settings.lanes)
 
     def rebuild(self) -> None:
         """Rebuild the neighbour lists, growing any table that is too small."""

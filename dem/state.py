@@ -125,9 +125,13 @@ def allocate(e, model, caps: Capacities, real, position_real=None) -> None:
     e.pair_force_new = ti.Vector.field(3, real, caps.pairs)
     e.pair_xi = ti.Vector.field(3, real, caps.pairs)
     e.pair_force = ti.Vector.field(3, real, caps.pairs)       # on ball i (N)
-    # the j side of each pair: its torque, and the transposed list (pairs where a ball is j),
-    # so each ball gathers its own forces and the force pass needs no atomics
-    e.pair_torque_j = ti.Vector.field(3, real, caps.pairs)    # on ball j (N·m)
+    # what each ball gathers of a pair (its row ball i, n × F and half the overlap, from
+    # which both torques follow; the work of its dashpots and slider when energy is tracked)
+    # and the transposed list (pairs where a ball is j): the force pass needs no atomics
+    e.pair_ball = ti.field(ti.i32, caps.pairs)
+    e.pair_nxf = ti.Vector.field(3, real, caps.pairs)          # n × F (N)
+    e.pair_half_overlap = ti.field(real, caps.pairs)           # δ/2 (m)
+    e.pair_work = ti.Vector.field(2, real, caps.pairs if model.features.energy else 1)   # J
     e.trow_start = ti.field(ti.i32, n + 1)
     e.tcount = ti.field(ti.i32, n)
     e.tpairs = ti.field(ti.i32, caps.pairs)

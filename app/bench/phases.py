@@ -1,7 +1,8 @@
 """Where a step's time goes: each phase of the step kernel timed as a kernel of its own.
 
-The phases are the engine's own ``ti.func`` passes (kick and drift, wall motion, the contact
-pass over balls and walls, the bond pass, the final kick with the partner-side gather), each
+The phases are the engine's own ``ti.func`` passes (kick and drift, wall motion, the pair
+pass, the bond pass, the final kick with each ball's gather of its pairs and its wall
+contacts), each
 launched alone ``reps`` times; the fastest of three rounds is kept, so a busy moment of the
 machine does not count. Timing a phase alone moves the state on (a kick without its force
 pass), so this runs after the timed runs, never before them.
@@ -24,7 +25,7 @@ def _move_walls(e: ti.template(), dt: float):
 
 @ti.kernel
 def _contacts(e: ti.template(), dt: float):
-    e._contact_forces(dt)
+    e._pair_forces(dt, e.lanes)
 
 
 @ti.kernel

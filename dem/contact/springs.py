@@ -6,6 +6,8 @@ Columns of a pair-law row (see ``dem.materials.PairLaw.COLUMNS``):
 """
 import taichi as ti
 
+from .lanes import col
+
 COL_MODEL, COL_KN, COL_KS, COL_ESTAR, COL_GSTAR, COL_MU, COL_ETA, COL_MUR, COL_ETA_T, COL_ETA_TN = range(10)
 
 
@@ -14,30 +16,26 @@ def spring(law, r_eff, delta, LINEAR: ti.template(), HERTZ: ti.template()):
     """Elastic normal force fe (N), normal tangent stiffness sn and shear stiffness st (N/m).
 
     Hertz: fe = 4/3 E* √R* δ^1.5, sn = 2 E* √(R* δ), st = 8 G* √(R* δ) (Mindlin, no slip).
-    Linear: fe = kn δ, sn = kn, st = ks.
+    Linear: fe = kn δ, sn = kn, st = ks. One contact (law: a row, r_eff and delta in m) or
+    L lanes (law: ncol × L, r_eff and delta L-vectors; see ``lanes``); delta ≥ 0.
     """
-    fe = 0.0
-    sn = 0.0
-    st = 0.0
-    if ti.static(LINEAR and HERTZ):
-        if law[COL_MODEL] > 0.5:
-            a = ti.sqrt(r_eff * delta)
-            fe = 4.0 / 3.0 * law[COL_ESTAR] * a * delta
-            sn = 2.0 * law[COL_ESTAR] * a
-            st = 8.0 * law[COL_GSTAR] * a
-        else:
-            fe = law[COL_KN] * delta
-            sn = law[COL_KN]
-            st = law[COL_KS]
-    elif ti.static(HERTZ):
+    fe = delta * 0.0
+    sn = delta * 0.0
+    st = delta * 0.0
+    if ti.static(HERTZ):
         a = ti.sqrt(r_eff * delta)
-        fe = 4.0 / 3.0 * law[COL_ESTAR] * a * delta
-        sn = 2.0 * law[COL_ESTAR] * a
-        st = 8.0 * law[COL_GSTAR] * a
-    else:
-        fe = law[COL_KN] * delta
-        sn = law[COL_KN]
-        st = law[COL_KS]
+        fe = 4.0 / 3.0 * col(law, COL_ESTAR) * a * delta
+        sn = 2.0 * col(law, COL_ESTAR) * a
+        st = 8.0 * col(law, COL_GSTAR) * a
+    if ti.static(LINEAR and HERTZ):
+        hertz = col(law, COL_MODEL) > 0.5
+        fe = ti.select(hertz, fe, col(law, COL_KN) * delta)
+        sn = ti.select(hertz, sn, col(law, COL_KN))
+        st = ti.select(hertz, st, col(law, COL_KS))
+    elif ti.static(not HERTZ):
+        fe = col(law, COL_KN) * delta
+        sn = delta * 0.0 + col(law, COL_KN)
+        st = delta * 0.0 + col(law, COL_KS)
     return fe, sn, st
 
 
