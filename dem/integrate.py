@@ -129,7 +129,8 @@ class IntegratorKernels:
         if ti.static(self.features.clumps):
             self._clump_prime_start()
         self._move_walls(0.0)
-        self._pair_forces(0.0, self.lanes)
+        # once per run: one lane compiles in half the time of four (same law, round-off aside)
+        self._pair_forces(0.0, 1)
         if ti.static(self.features.bonds):
             self._bond_forces(0.0)
         self._gather_ball_sides(0.0)
