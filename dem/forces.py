@@ -2,9 +2,10 @@
 
 The pair pass evaluates ``lanes`` pairs per iteration (4 on the CPU, 1 on a GPU, whose
 threads are lanes already) and leaves each pair's result in the pair table; every ball then
-gathers its own side (row, transposed row and wall contacts) in the final kick. Each phase is a ``ti.func`` whose loop becomes a parallel task when the step kernel
-inlines it. Features absent from the scene (friction, rolling, walls of a kind, two
-contact models, energy tracking) are removed at compile time with ``ti.static``.
+gathers its own side (row, transposed row and wall contacts) in the final kick. Each phase
+is a ``ti.func`` whose loop becomes a parallel task when the step kernel inlines it.
+Features absent from the scene (friction, rolling, walls of a kind, two contact models,
+several materials, energy tracking) are removed at compile time with ``ti.static``.
 """
 import taichi as ti
 
