@@ -3,7 +3,7 @@ CPU, 1 on a GPU). Each lane does the same arithmetic as a single pair, so a run 
 depend on the lane count beyond round-off, whatever the scene holds: two materials (a law
 per lane), linear and Hertz laws in one scene, friction with sliding, rolling resistance,
 dashpots, energy books, plane and cylinder walls, and a pair count that leaves the last
-group of lanes partly empty."""
+group of four lanes partly empty."""
 import numpy as np
 import pytest
 
@@ -43,9 +43,11 @@ def test_lane_count_changes_nothing_beyond_round_off():
     e1 = one.energies()
     f1 = one.wall_vector(0, "force")
     stats1 = one.contact_figures()
-    assert one.engine.n_pairs[None] % 4 != 0 or one.engine.n_pairs[None] % 3 != 0
     for lanes in (3, 4):
         sim = _pour(lanes)
+        if lanes == 4:
+            # the last group repeats the last pair in its spare lanes
+            assert sim.engine.n_pairs[None] % 4 != 0
         a = sim.engine.ball_arrays()
         # 1 500 steps of a settling pour amplify round-off; 1e-9 of a radius is far below
         # any physical difference and far above f64 round-off

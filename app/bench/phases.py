@@ -2,9 +2,8 @@
 
 The phases are the engine's own ``ti.func`` passes (kick and drift, wall motion, the pair
 pass, the bond pass, the final kick with each ball's gather of its pairs and its wall
-contacts), each
-launched alone ``reps`` times; the fastest of three rounds is kept, so a busy moment of the
-machine does not count. Timing a phase alone moves the state on (a kick without its force
+contacts), each launched alone ``reps`` times; the fastest of three rounds is kept, so a
+busy moment of the machine does not count. Timing a phase alone moves the state on (a kick without its force
 pass), so this runs after the timed runs, never before them.
 """
 

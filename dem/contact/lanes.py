@@ -55,12 +55,6 @@ def one_lane(v):
 
 
 @ti.func
-def lanes_of(vs):
-    """3-vectors (a static list, one per lane) as a 3 × L lane matrix."""
-    return ti.Matrix([[vs[l][c] for l in ti.static(range(len(vs)))] for c in ti.static(range(3))])
-
-
-@ti.func
 def col(law, c: ti.template()):
     """Column ``c`` of a pair-law row: a scalar for one law (vector), an L-vector for a
     lane matrix of laws (one law per lane, ncol × L)."""
