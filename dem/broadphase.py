@@ -248,6 +248,10 @@ class BroadphaseKernels:
         self._permute_vec(self.omega)
         self._permute_vec(self.force)
         self._permute_vec(self.torque)
+        if ti.static(self.features.viscous):
+            # set by the first half kick, which may come before the rebuild (fused steps)
+            self._permute_vec(self.vel_pred)
+            self._permute_vec(self.omega_pred)
         self._permute_real(self.radius)
         self._permute_real(self.mass)
         self._permute_real(self.inv_mass)

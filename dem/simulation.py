@@ -188,23 +188,47 @@ class Simulation:
         e = self.engine
         alpha = float(self.settings.local_damping)
         every = self.history.every
+        recording = bool(self.history.recorders)
         check = int(self.settings.check_every)
         tick = max(1, steps // 100)
         t0 = _time.perf_counter()
         k = 0
-        # with a duration, the step count is re-estimated whenever dt shrinks
-        while (k < steps) if t_end is None else (self.time < t_end - 0.5 * self.dt):
-            if e.step(self.dt, alpha):
+        # kicked: the last pass also took this step's first half kick and drift, of
+        # dt_kicked (s), fused into its final kick because nobody read the state in between;
+        # that step keeps dt_kicked even if a rebuild has shrunk self.dt since
+        kicked = False
+        dt_kicked = self.dt
+
+        def more(k):
+            if t_end is None:
+                return k < steps
+            return self.time < t_end - 0.5 * (dt_kicked if kicked else self.dt)
+
+        while more(k):
+            dt = dt_kicked if kicked else self.dt
+            n = self.step_count + 1
+            # fuse this step's final kick with the next step's first half unless the state
+            # after it is read (end of run, history, health check, callback, progress)
+            ends = (k + 1 >= steps) if t_end is None else not (self.time + dt < t_end - 0.5 * self.dt)
+            read = (ends or (recording and n % every == 0) or n % check == 0
+                    or (callback is not None and n % callback_every == 0)
+                    or (progress is not None and (k + 1) % tick == 0))
+            fuse = e.can_fuse and not read
+            dt_next = self.dt
+            if not kicked:
+                e.kick_drift(dt)
+            if e.advance(dt, alpha, int(fuse), dt_next):
                 self.rebuild()
                 e = self.engine
                 self._after_rebuild()
                 if t_end is not None:
-                    steps = k + 1 + max(0, int(math.ceil((t_end - self.time - self.dt) / self.dt - 1e-9)))
+                    steps = k + 1 + max(0, int(math.ceil((t_end - self.time - dt) / self.dt - 1e-9)))
+            kicked, dt_kicked = fuse, dt_next
             self.step_count += 1
-            self.time += self.dt
+            self.time += dt
             self._reads.clear()
             k += 1
-            last = (k >= steps) if t_end is None else (self.time >= t_end - 0.5 * self.dt)
+            last = not more(k)
             if self.step_count % every == 0:
                 self.history.take(self)
             if self.step_count % check == 0 or last:

@@ -25,7 +25,8 @@ class Capacities:
 
 
 # fields saved in a snapshot: name -> (is per-pair table, count attribute)
-_BALL_FIELDS = ["pos", "vel", "omega", "force", "torque", "ref_pos", "energy_acc"]
+# vel_pred and omega_pred (viscous scenes) hold a first half kick taken before a rebuild
+_BALL_FIELDS = ["pos", "vel", "omega", "force", "torque", "ref_pos", "energy_acc", "vel_pred", "omega_pred"]
 _BALL_STATIC = ["radius", "mass", "inv_mass", "inv_inertia", "material", "ball_id", "slot_of", "body_force",
                 "ball_clump", "member_offset"]
 _CLUMP_FIELDS = ["clump_pos", "clump_vel", "clump_quat", "clump_L", "clump_omega", "clump_force", "clump_torque"]

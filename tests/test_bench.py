@@ -22,7 +22,8 @@ def test_lattice_has_six_contacts_per_ball_and_memory_under_1_kib(tmp_path):
     assert len(run["repeats"]) == 2 and run["particle_steps_per_second"] > 0
     assert run["bytes_per_particle"] < 1024
     # the phases of the step, each timed alone (figures themselves are not tested)
-    assert set(run["phases_ms"]) == {"kick_drift", "move_walls", "contacts", "final_kick", "step"}
+    assert set(run["phases_ms"]) == {"kick_drift", "move_walls", "contacts", "final_kick", "step",
+                                     "final_kick_fused", "step_fused"}
     assert all(v > 0 for v in run["phases_ms"].values())
 
 

@@ -13,11 +13,6 @@ import taichi as ti
 
 
 @ti.kernel
-def _kick_drift(e: ti.template(), dt: float):
-    e._kick_drift(dt)
-
-
-@ti.kernel
 def _move_walls(e: ti.template(), dt: float):
     e._move_walls(dt)
 
@@ -33,15 +28,20 @@ def _bonds(e: ti.template(), dt: float):
 
 
 @ti.kernel
-def _final_kick(e: ti.template(), dt: float, alpha: float):
-    e._final_kick(dt, alpha)
+def _final_kick(e: ti.template(), dt: float, alpha: float, fuse: ti.i32):
+    e._final_kick(dt, alpha, fuse, dt)
 
 
 def phase_times(engine, dt: float, alpha: float = 0.0, reps: int = 20) -> dict:
     """Milliseconds per call of each phase and of the whole step kernel."""
-    calls = {"kick_drift": lambda: _kick_drift(engine, dt), "move_walls": lambda: _move_walls(engine, dt),
-             "contacts": lambda: _contacts(engine, dt), "final_kick": lambda: _final_kick(engine, dt, alpha),
+    calls = {"kick_drift": lambda: engine.kick_drift(dt), "move_walls": lambda: _move_walls(engine, dt),
+             "contacts": lambda: _contacts(engine, dt), "final_kick": lambda: _final_kick(engine, dt, alpha, 0),
              "step": lambda: engine.step(dt, alpha)}
+    if engine.can_fuse:
+        # a run's steps between readings: the final kick runs on into the next step's first
+        # half kick and drift, and the step's own kick-and-drift loop is empty
+        calls["final_kick_fused"] = lambda: _final_kick(engine, dt, alpha, 1)
+        calls["step_fused"] = lambda: engine.advance(dt, alpha, 1, dt)
     if engine.features.bonds:
         calls["bonds"] = lambda: _bonds(engine, dt)
     for f in calls.values():
