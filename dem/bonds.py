@@ -15,6 +15,7 @@ kernels of a bond-free scene contain none of it. Laws: ``dem.contact.contact_bon
 import numpy as np
 import taichi as ti
 
+from . import pairtable
 from .bondlaws import (BIG, BROKEN_SHEAR, BROKEN_TENSION, INTACT, KIND_BURGERS, KIND_CONTACT, KIND_PARALLEL, N_PAR,
                        P_BN, P_BS, P_MU, P_NSTR, P_PCOH, P_PKN, P_PKS, P_PTEN, P_SSTR, P_TENSION)
 from .contact.burgers import burgers_step, kelvin_step
@@ -169,7 +170,7 @@ class BondKernels:
                                         sign = 1.0
                                         if ia > ib:
                                             sign = -1.0
-                                        self.pair_xi[k] = sign * xi
+                                        pairtable.put(self.pair_xi, k, sign * xi)
                                         e_break -= 0.5 * ks * xi.norm_sqr()
                 if ti.static(self.features.parallel_bonds):
                     if kind == KIND_PARALLEL:

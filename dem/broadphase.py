@@ -20,6 +20,7 @@ Mesh walls get a per-ball list of candidate triangles closer than r + skin.
 """
 import taichi as ti
 
+from . import pairtable
 from .walls import closest_on_triangle
 
 
@@ -138,10 +139,10 @@ class BroadphaseKernels:
             sign = -1.0
         for p in range(self.row_start[lo], self.row_start[lo + 1]):
             if self.nbr[p] == hi:
-                self.pair_xi_new[k] = sign * self.pair_xi[p]
-                self.pair_force_new[k] = sign * self.pair_force[p]
+                self.pair_xi_new[k] = sign * pairtable.get(self.pair_xi, p)
+                self.pair_force_new[k] = sign * pairtable.get(self.pair_force, p)
                 if ti.static(self.features.rolling):
-                    self.pair_mr_new[k] = sign * self.pair_mr[p]
+                    self.pair_mr_new[k] = sign * pairtable.get(self.pair_mr, p)
 
     @ti.func
     def _scan_row(self, i, skin, k0, write: ti.template()):
@@ -282,10 +283,10 @@ class BroadphaseKernels:
         ti.loop_config(serialize=self.serial)
         for k in range(total):
             self.nbr[k] = self.nbr_new[k]
-            self.pair_xi[k] = self.pair_xi_new[k]
-            self.pair_force[k] = self.pair_force_new[k]
+            pairtable.put(self.pair_xi, k, self.pair_xi_new[k])
+            pairtable.put(self.pair_force, k, self.pair_force_new[k])
             if ti.static(self.features.rolling):
-                self.pair_mr[k] = self.pair_mr_new[k]
+                pairtable.put(self.pair_mr, k, self.pair_mr_new[k])
         ti.loop_config(serialize=self.serial)
         for i in range(self.n_balls):
             self.ref_pos[i] = self.pos[i]

@@ -11,6 +11,7 @@ import time
 import numpy as np
 import taichi as ti
 
+from . import pairtable
 from . import state as state_mod
 from .bonds import BondKernels
 from .broadphase import BroadphaseKernels
@@ -245,7 +246,7 @@ class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ClumpKernels, P
         i, j, d, dist, delta = i[on], j[on], d[on], dist[on], delta[on]
         n = d / dist[:, None]
         point = pos[i] + (rad[i] - 0.5 * delta)[:, None] * n
-        force = self.pair_force.to_numpy()[:npairs][on]
+        force = pairtable.to_numpy(self.pair_force, npairs)[on]
         nw = int(self.n_wall_entries[None])
         out = {"i": ids[i], "j": ids[j], "force": force, "point": point, "normal": n}
         if nw:

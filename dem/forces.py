@@ -9,6 +9,8 @@ several materials, energy tracking) are removed at compile time with ``ti.static
 """
 import taichi as ti
 
+from . import pairtable
+
 from .contact.lanes import scale, norm_sqr, cross, pick, column, one_lane
 from .contact.response import respond
 from .contact.springs import spring, normal_strain_energy
@@ -46,10 +48,10 @@ class ForceKernels:
             vj = ti.Matrix.cols([self.vel[jj[l]] for l in ti.static(range(L))])
             wi = ti.Matrix.cols([self.omega[ii[l]] for l in ti.static(range(L))])
             wj = ti.Matrix.cols([self.omega[jj[l]] for l in ti.static(range(L))])
-            xi_h = ti.Matrix.cols([self.pair_xi[ks[l]] for l in ti.static(range(L))])
+            xi_h = self._group_load(self.pair_xi, q, ks)
             mr_h = zero
             if ti.static(self.features.rolling):
-                mr_h = ti.Matrix.cols([self.pair_mr[ks[l]] for l in ti.static(range(L))])
+                mr_h = self._group_load(self.pair_mr, q, ks)
             ri = ti.Vector([self.radius[ii[l]] for l in ti.static(range(L))])
             rj = ti.Vector([self.radius[jj[l]] for l in ti.static(range(L))])
             mi = ti.Vector([self.mass[ii[l]] for l in ti.static(range(L))])
@@ -86,17 +88,38 @@ class ForceKernels:
             force = pick(contact, force, zero)
             xi = pick(contact, xi, zero)
             nxf = cross(n, force)
-            for l in ti.static(range(L)):
-                k = ks[l]
-                self.pair_xi[k] = column(xi, l)
-                self.pair_force[k] = column(force, l)
-                self.pair_nxf[k] = column(nxf, l)
-                self.pair_half_overlap[k] = 0.5 * overlap[l]
-                if ti.static(self.features.rolling):
-                    self.pair_mr[k] = column(pick(contact, mr, zero), l)
-                if ti.static(self.features.energy):
-                    self.pair_work[k] = ti.Vector([ti.select(contact[l], ed[l], 0.0),
-                                                   ti.select(contact[l], ef[l], 0.0)])
+            self._group_store(self.pair_xi, q, ks, xi)
+            self._group_store(self.pair_force, q, ks, force)
+            self._group_store(self.pair_nxf, q, ks, nxf)
+            self._group_store(self.pair_half_overlap, q, ks, ti.Matrix.rows([0.5 * overlap]))
+            if ti.static(self.features.rolling):
+                self._group_store(self.pair_mr, q, ks, pick(contact, mr, zero))
+            if ti.static(self.features.energy):
+                self._group_store(self.pair_work, q, ks, ti.Matrix.rows([ti.select(contact, ed, 0.0),
+                                                                         ti.select(contact, ef, 0.0)]))
+
+    @ti.func
+    def _group_load(self, f: ti.template(), q, ks):
+        """Records of the pairs ks (group q of the pass) as an n × L matrix: the table's
+        group q itself when the pass runs as many lanes as the table groups (one vector
+        load per component), else pair by pair."""
+        L = ti.static(ks.n)
+        out = ti.Matrix.zero(self.real, f.n, L)
+        if ti.static(L == f.m):
+            out = f[q]
+        else:
+            out = ti.Matrix.cols([pairtable.get(f, ks[l]) for l in ti.static(range(L))])
+        return out
+
+    @ti.func
+    def _group_store(self, f: ti.template(), q, ks, m):
+        """Store the n × L results m of the pairs ks (group q); in a whole group the
+        last group's spare lanes, which repeat the last pair, land in unused slots."""
+        if ti.static(ks.n == f.m):
+            f[q] = m
+        else:
+            for l in ti.static(range(ks.n)):
+                pairtable.put(f, ks[l], ti.Vector([m[c, l] for c in ti.static(range(f.n))]))
 
     @ti.func
     def _lane_laws(self, mat_i, mat_j):
@@ -121,19 +144,19 @@ class ForceKernels:
         t_acc = ti.Vector([0.0, 0.0, 0.0])
         work = ti.Vector([0.0, 0.0])
         for k in range(self.row_start[i], self.row_start[i + 1]):
-            f_acc += self.pair_force[k]
+            f_acc += pairtable.get(self.pair_force, k)
             # (arm n) × F with the arm r − δ/2 of this ball
-            t_acc += (ri - self.pair_half_overlap[k]) * self.pair_nxf[k]
+            t_acc += (ri - pairtable.get(self.pair_half_overlap, k)[0]) * pairtable.get(self.pair_nxf, k)
             if ti.static(self.features.rolling):
-                t_acc += self.pair_mr[k]
+                t_acc += pairtable.get(self.pair_mr, k)
             if ti.static(self.features.energy):
-                work += self.pair_work[k]   # each pair's work is booked to its ball i
+                work += pairtable.get(self.pair_work, k)   # each pair's work is booked to its ball i
         for q in range(self.trow_start[i], self.trow_start[i + 1]):
             k = self.tpairs[q]
-            f_acc -= self.pair_force[k]
-            t_acc += (ri - self.pair_half_overlap[k]) * self.pair_nxf[k]
+            f_acc -= pairtable.get(self.pair_force, k)
+            t_acc += (ri - pairtable.get(self.pair_half_overlap, k)[0]) * pairtable.get(self.pair_nxf, k)
             if ti.static(self.features.rolling):
-                t_acc -= self.pair_mr[k]
+                t_acc -= pairtable.get(self.pair_mr, k)
         if ti.static(self.features.energy):
             self.energy_acc[i][E_DAMPING] += work[0]
             self.energy_acc[i][E_FRICTION] += work[1]

@@ -1,6 +1,7 @@
 """Readings that need a pass over the state: kinetic energy, health, critical time step."""
 import taichi as ti
 
+from . import pairtable
 from .contact.springs import spring
 from .rigid import world_angular_velocity
 from .forces import S_BALL_CONTACTS, S_WALL_CONTACTS, S_MAX_OVERLAP, S_MAX_FN, S_MAX_RATIO, S_STRAIN
@@ -83,13 +84,13 @@ class ProbeKernels:
                     if delta > 0.0 and dist > 0.0:
                         mr = ti.Vector([0.0, 0.0, 0.0])
                         if ti.static(self.features.rolling):
-                            mr = self.pair_mr[k]
+                            mr = pairtable.get(self.pair_mr, k)
                         n_ball += 1.0
                         max_ov = ti.max(max_ov, delta)
-                        max_fn = ti.max(max_fn, -self.pair_force[k].dot(dvec / dist))
+                        max_fn = ti.max(max_fn, -pairtable.get(self.pair_force, k).dot(dvec / dist))
                         max_ratio = ti.max(max_ratio, delta / ti.min(ri, rj))
                         strain += self._strain(self.laws[self.material[i], self.material[j]], ri * rj / (ri + rj),
-                                               delta, self.pair_xi[k], mr)
+                                               delta, pairtable.get(self.pair_xi, k), mr)
                 for k in range(self.wrow_start[i], self.wrow_start[i + 1]):
                     delta, n, v, mat = self.wall_geometry(i, self.went_wall[k])
                     if delta > 0.0:

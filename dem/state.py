@@ -11,6 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 import taichi as ti
 
+from . import pairtable
+
 from . import bonds as bonds_mod
 
 
@@ -31,6 +33,7 @@ _BALL_STATIC = ["radius", "mass", "inv_mass", "inv_inertia", "material", "ball_i
                 "ball_clump", "member_offset"]
 _CLUMP_FIELDS = ["clump_pos", "clump_vel", "clump_quat", "clump_L", "clump_omega", "clump_force", "clump_torque"]
 _PAIR_FIELDS = ["nbr", "pair_xi", "pair_mr", "pair_force", "tpairs"]
+_GROUPED = {"pair_xi", "pair_mr", "pair_force"}   # stored by lane groups (pairtable)
 _WALL_ENTRY_FIELDS = ["went_wall", "went_xi", "went_mr", "went_force", "went_branch"]
 _SMALL_FIELDS = ["plane_point", "plane_velocity", "cyl_point", "cyl_velocity", "cyl_spin", "cyl_angle",
                  "mesh_disp", "mesh_velocity", "mesh_disp_ref", "wall_force", "wall_moment"]
@@ -121,18 +124,23 @@ def allocate(e, model, caps: Capacities, real, position_real=None) -> None:
     e.nbr_new = ti.field(ti.i32, caps.pairs)
     e.pair_xi_new = ti.Vector.field(3, real, caps.pairs)
     rolling_pairs = caps.pairs if model.features.rolling else 1
-    e.pair_mr = ti.Vector.field(3, real, rolling_pairs)
+    # what the force pass reads and writes of a pair is grouped by its lanes in f64, where
+    # four lanes fill a 256-bit register that takes two shuffles per value to take apart
+    # (pairtable); f32 lanes fill 128 bits, cheap to take apart, and the final kick's
+    # gather does better with each pair's record in one piece (group of one)
+    L = e.lanes if real == ti.f64 else 1
+    e.pair_mr = pairtable.field(3, L, real, rolling_pairs)
     e.pair_mr_new = ti.Vector.field(3, real, rolling_pairs)
     e.pair_force_new = ti.Vector.field(3, real, caps.pairs)
-    e.pair_xi = ti.Vector.field(3, real, caps.pairs)
-    e.pair_force = ti.Vector.field(3, real, caps.pairs)       # on ball i (N)
+    e.pair_xi = pairtable.field(3, L, real, caps.pairs)
+    e.pair_force = pairtable.field(3, L, real, caps.pairs)       # on ball i (N)
     # what each ball gathers of a pair (its row ball i, n × F and half the overlap, from
     # which both torques follow; the work of its dashpots and slider when energy is tracked)
     # and the transposed list (pairs where a ball is j): the force pass needs no atomics
     e.pair_ball = ti.field(ti.i32, caps.pairs)
-    e.pair_nxf = ti.Vector.field(3, real, caps.pairs)          # n × F (N)
-    e.pair_half_overlap = ti.field(real, caps.pairs)           # δ/2 (m)
-    e.pair_work = ti.Vector.field(2, real, caps.pairs if model.features.energy else 1)   # J
+    e.pair_nxf = pairtable.field(3, L, real, caps.pairs)          # n × F (N)
+    e.pair_half_overlap = pairtable.field(1, L, real, caps.pairs)  # δ/2 (m)
+    e.pair_work = pairtable.field(2, L, real, caps.pairs if model.features.energy else 1)   # J
     e.trow_start = ti.field(ti.i32, n + 1)
     e.tcount = ti.field(ti.i32, n)
     e.tpairs = ti.field(ti.i32, caps.pairs)
@@ -295,7 +303,8 @@ def snapshot(e) -> dict[str, np.ndarray]:
         out[count] = np.array(k)
         out[rows] = getattr(e, rows).to_numpy()
         for name in names:
-            out[name] = getattr(e, name).to_numpy()[:k]
+            f = getattr(e, name)
+            out[name] = pairtable.to_numpy(f, k) if name in _GROUPED else f.to_numpy()[:k]
     out["trow_start"] = e.trow_start.to_numpy()
     out["tri_cand_count"] = e.tri_cand_count.to_numpy()
     out["tri_cand"] = e.tri_cand.to_numpy()
@@ -315,6 +324,9 @@ def restore(e, snap: dict[str, np.ndarray]) -> None:
         _load(getattr(e, rows), snap[rows])
         for name in names:
             f = getattr(e, name)
+            if name in _GROUPED:
+                pairtable.load(f, np.asarray(snap[name]).reshape(len(snap[name]), -1))
+                continue
             arr = f.to_numpy()
             src = np.asarray(snap[name])
             k = min(len(src), arr.shape[0])

@@ -4,7 +4,7 @@ contact history carried across rebuilds."""
 import numpy as np
 from scipy.spatial import cKDTree
 
-from dem import Material, SceneBuilder, Settings, Simulation
+from dem import Material, SceneBuilder, Settings, Simulation, pairtable
 from dem.engine import grid_levels, level_bounds
 
 SKIN = 0.05
@@ -83,8 +83,8 @@ def _history(engine):
     ids = engine.ball_id.to_numpy()[: engine.n_balls]
     sign = np.where(ids[i] < ids[j], 1.0, -1.0)[:, None]
     k = int(engine.n_pairs[None])
-    xi = engine.pair_xi.to_numpy()[:k] * sign
-    mr = engine.pair_mr.to_numpy()[:k] * sign
+    xi = pairtable.to_numpy(engine.pair_xi, k) * sign
+    mr = pairtable.to_numpy(engine.pair_mr, k) * sign
     return {tuple(p): (a, b) for p, a, b in zip(ids_pair.tolist(), xi, mr)}
 
 

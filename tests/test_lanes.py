@@ -67,3 +67,33 @@ def test_lane_count_changes_nothing_beyond_round_off():
 def test_lanes_setting_is_checked(bad):
     with pytest.raises(ConfigError, match="simulation.lanes"):
         Settings(lanes=bad).validate()
+
+
+@pytest.mark.parametrize("lanes", [1, 3, 4])
+def test_pair_table_groups_round_trip(lanes):
+    """Pair records grouped by lanes (pair k in column k % lanes of group k // lanes): the
+    host's flat view, the kernels' one-pair access and the layout agree exactly."""
+    import taichi as ti
+    from dem import pairtable, runtime
+    runtime.ensure(runtime.RuntimeConfig(arch="cpu", precision="f64", deterministic=True))
+    count = 11
+    f = pairtable.field(3, lanes, ti.f64, count)
+    rec = np.arange(count * 3, dtype=float).reshape(count, 3) * 0.5
+    pairtable.load(f, rec)
+    assert np.array_equal(pairtable.to_numpy(f, count), rec)
+    raw = f.to_numpy()
+    groups = -(-count // lanes)
+    assert raw.size == groups * 3 * lanes           # (a one-column group comes back as a vector)
+    raw = raw.reshape(groups, 3, lanes)
+    assert np.array_equal(raw[7 // lanes, :, 7 % lanes], rec[7])
+    out = ti.Vector.field(3, ti.f64, count)
+
+    @ti.kernel
+    def through_kernels():
+        for k in range(count):
+            out[k] = pairtable.get(f, k)
+            pairtable.put(f, k, 2.0 * pairtable.get(f, k))
+
+    through_kernels()
+    assert np.array_equal(out.to_numpy(), rec)
+    assert np.array_equal(pairtable.to_numpy(f, count), 2.0 * rec)

@@ -28,6 +28,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dem import pairtable
+
 from . import geometry
 
 BOND_INTACT, BOND_TENSION, BOND_SHEAR = 0, 1, 2
@@ -174,7 +176,7 @@ def raw_state(e, cache: dict | None = None) -> dict | None:
             cache.update(key=key, static=static)
     raw = {"pos": e.pos.to_numpy()[:n], "vel": e.vel.to_numpy()[:n], **static,
            "row_start": e.row_start.to_numpy()[: n + 1], "nbr": e.nbr.to_numpy()[:npairs],
-           "pair_force": e.pair_force.to_numpy()[:npairs], "n_wall_entries": int(e.n_wall_entries[None])}
+           "pair_force": pairtable.to_numpy(e.pair_force, npairs), "n_wall_entries": int(e.n_wall_entries[None])}
     nw = raw["n_wall_entries"]
     if nw:
         raw.update(wrow_start=e.wrow_start.to_numpy()[: n + 1], went_force=e.went_force.to_numpy()[:nw],
