@@ -88,6 +88,7 @@ def _tight(sim):
     return sim
 
 
+@pytest.mark.slow     # three engines compile (about a minute on two cores)
 def test_a_table_that_grows_between_the_halves_of_a_step_keeps_the_run():
     steps = 400
     ref = _pour(4, steps=0)
