@@ -325,7 +325,7 @@ def restore(e, snap: dict[str, np.ndarray]) -> None:
         for name in names:
             f = getattr(e, name)
             if name in _GROUPED:
-                pairtable.load(f, np.asarray(snap[name]).reshape(len(snap[name]), -1))
+                pairtable.load(f, np.asarray(snap[name]))
                 continue
             arr = f.to_numpy()
             src = np.asarray(snap[name])

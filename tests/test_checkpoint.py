@@ -105,3 +105,26 @@ def test_checkpoint_with_energy_totals_of_the_earlier_format_resumes_its_books(t
     scale = max(abs(v) for v in before.values())
     for k in ("body", "boundary", "damping", "local_damping", "friction", "total"):
         assert abs(after[k] - before[k]) <= 1e-12 * scale, k
+
+
+def test_checkpoint_of_a_scene_without_pairs_resumes(tmp_path):
+    """Empty pair tables (two balls apart, no rolling resistance) round-trip: the
+    grouped pair records come back as empty flat arrays and load as such."""
+    from dem import Material, SceneBuilder, Settings
+    b = SceneBuilder()
+    b.add_material(Material("m", model="hertz", youngs_modulus=5e7, poisson_ratio=0.25, density=2650.0,
+                            friction=0.5, restitution=0.5))
+    b.add_ball(0.001, [0, 0, 0], [0.1, 0, 0])
+    b.add_ball(0.001, [0.01, 0, 0], [-0.1, 0, 0])
+    sim = Simulation(b.finalize(), Settings(dt=1e-6, gravity=(0, 0, 0), deterministic=True))
+    assert sim.engine.n_pairs[None] == 0
+    path = str(tmp_path / "c.npz")
+    sim.save_checkpoint(path)
+    resumed = Simulation(b.finalize(), Settings(dt=1e-6, gravity=(0, 0, 0), deterministic=True))
+    resumed.load_checkpoint(path)
+    sim.run(steps=100)
+    resumed.run(steps=100)
+    # 100 steps at 0.1 m/s: each ball moved 10 µm, exactly as in the uninterrupted run
+    x = resumed.engine.ball_arrays()["position"]
+    assert np.array_equal(x, sim.engine.ball_arrays()["position"])
+    assert x[0, 0] == pytest.approx(1e-5, rel=1e-9)
