@@ -48,10 +48,10 @@ class ForceKernels:
             vj = ti.Matrix.cols([self.vel[jj[l]] for l in ti.static(range(L))])
             wi = ti.Matrix.cols([self.omega[ii[l]] for l in ti.static(range(L))])
             wj = ti.Matrix.cols([self.omega[jj[l]] for l in ti.static(range(L))])
-            xi_h = self._group_load(self.pair_xi, q, ks)
+            xi_h = pairtable.get_group(self.pair_xi, q, ks)
             mr_h = zero
             if ti.static(self.features.rolling):
-                mr_h = self._group_load(self.pair_mr, q, ks)
+                mr_h = pairtable.get_group(self.pair_mr, q, ks)
             ri = ti.Vector([self.radius[ii[l]] for l in ti.static(range(L))])
             rj = ti.Vector([self.radius[jj[l]] for l in ti.static(range(L))])
             mi = ti.Vector([self.mass[ii[l]] for l in ti.static(range(L))])
@@ -88,38 +88,15 @@ class ForceKernels:
             force = pick(contact, force, zero)
             xi = pick(contact, xi, zero)
             nxf = cross(n, force)
-            self._group_store(self.pair_xi, q, ks, xi)
-            self._group_store(self.pair_force, q, ks, force)
-            self._group_store(self.pair_nxf, q, ks, nxf)
-            self._group_store(self.pair_half_overlap, q, ks, ti.Matrix.rows([0.5 * overlap]))
+            pairtable.put_group(self.pair_xi, q, ks, xi)
+            pairtable.put_group(self.pair_force, q, ks, force)
+            pairtable.put_group(self.pair_nxf, q, ks, nxf)
+            pairtable.put_group(self.pair_half_overlap, q, ks, ti.Matrix.rows([0.5 * overlap]))
             if ti.static(self.features.rolling):
-                self._group_store(self.pair_mr, q, ks, pick(contact, mr, zero))
+                pairtable.put_group(self.pair_mr, q, ks, pick(contact, mr, zero))
             if ti.static(self.features.energy):
-                self._group_store(self.pair_work, q, ks, ti.Matrix.rows([ti.select(contact, ed, 0.0),
-                                                                         ti.select(contact, ef, 0.0)]))
-
-    @ti.func
-    def _group_load(self, f: ti.template(), q, ks):
-        """Records of the pairs ks (group q of the pass) as an n × L matrix: the table's
-        group q itself when the pass runs as many lanes as the table groups (one vector
-        load per component), else pair by pair."""
-        L = ti.static(ks.n)
-        out = ti.Matrix.zero(self.real, f.n, L)
-        if ti.static(L == f.m):
-            out = f[q]
-        else:
-            out = ti.Matrix.cols([pairtable.get(f, ks[l]) for l in ti.static(range(L))])
-        return out
-
-    @ti.func
-    def _group_store(self, f: ti.template(), q, ks, m):
-        """Store the n × L results m of the pairs ks (group q); in a whole group the
-        last group's spare lanes, which repeat the last pair, land in unused slots."""
-        if ti.static(ks.n == f.m):
-            f[q] = m
-        else:
-            for l in ti.static(range(ks.n)):
-                pairtable.put(f, ks[l], ti.Vector([m[c, l] for c in ti.static(range(f.n))]))
+                pairtable.put_group(self.pair_work, q, ks, ti.Matrix.rows([ti.select(contact, ed, 0.0),
+                                                                          ti.select(contact, ef, 0.0)]))
 
     @ti.func
     def _lane_laws(self, mat_i, mat_j):

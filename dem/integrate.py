@@ -32,14 +32,20 @@ class IntegratorKernels:
         x = self.pos[i] + dt * v
         self.pos[i] = x
         self.vel[i] = v
-        body = self.mass[i] * g
-        if ti.static(self.features.body_forces):
-            body += self.body_force[i]
+        body = self._body_force(i, g)
         self.force[i] = body
         self.torque[i] = ti.Vector([0.0, 0.0, 0.0])
         if ti.static(self.features.energy):
             self.energy_acc[i][E_BODY] += body.dot(v) * dt
         return x
+
+    @ti.func
+    def _body_force(self, i, g):
+        """Gravity (g: m/s²) and any applied body force on free ball i (N)."""
+        body = self.mass[i] * g
+        if ti.static(self.features.body_forces):
+            body += self.body_force[i]
+        return body
 
     @ti.func
     def _kick_drift(self, dt):
@@ -170,9 +176,7 @@ class IntegratorKernels:
         for i in range(self.n_balls):
             body = ti.Vector([0.0, 0.0, 0.0])
             if self._is_free(i):
-                body = self.mass[i] * g
-                if ti.static(self.features.body_forces):
-                    body += self.body_force[i]
+                body = self._body_force(i, g)
             self.force[i] = body
             self.torque[i] = ti.Vector([0.0, 0.0, 0.0])
         if ti.static(self.features.clumps):

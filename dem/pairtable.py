@@ -54,6 +54,31 @@ def _grouped(f) -> tuple[np.ndarray, tuple]:
     return a.reshape(a.shape[0], f.n, f.m), a.shape
 
 
+@ti.func
+def get_group(f: ti.template(), q, ks):
+    """Records of the pairs ks (group q of an L-lane pass) as an n × L matrix: the table's
+    group q itself when the pass has as many lanes as the table's groups (one vector load
+    per component), else pair by pair."""
+    L = ti.static(ks.n)
+    out = ti.Matrix.zero(f.dtype, f.n, L)
+    if ti.static(L == f.m):
+        out = f[q]
+    else:
+        out = ti.Matrix.cols([get(f, ks[l]) for l in ti.static(range(L))])
+    return out
+
+
+@ti.func
+def put_group(f: ti.template(), q, ks, m):
+    """Store the n × L results m of the pairs ks (group q of an L-lane pass). In a whole
+    group the last group's spare lanes, which repeat the last pair, land in unused slots."""
+    if ti.static(ks.n == f.m):
+        f[q] = m
+    else:
+        for l in ti.static(range(ks.n)):
+            put(f, ks[l], ti.Vector([m[c, l] for c in ti.static(range(f.n))]))
+
+
 def to_numpy(f, count: int) -> np.ndarray:
     """The first ``count`` records as a (count, n) array (n = 1: a (count,) array)."""
     a, _ = _grouped(f)

@@ -39,7 +39,7 @@ def phase_times(engine, dt: float, alpha: float = 0.0, reps: int = 20) -> dict:
              "step": lambda: engine.step(dt, alpha)}
     if engine.can_fuse:
         # a run's steps between readings: the final kick runs on into the next step's first
-        # half kick and drift, and the step's own kick-and-drift loop is empty
+        # half kick and drift, and a step is one launch of advance
         calls["final_kick_fused"] = lambda: _final_kick(engine, dt, alpha, 1)
         calls["step_fused"] = lambda: engine.advance(dt, alpha, 1, dt)
     if engine.features.bonds:
