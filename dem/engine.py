@@ -160,7 +160,7 @@ class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ClumpKernels, P
         # pairs per iteration of the force pass: on the CPU four interleave their square
         # roots and divisions and share SIMD registers (1.3–1.4 × the pass of one); a GPU
         # thread is a lane already
-        self.lanes = int(lanes) if lanes else (4 if ti.lang.impl.current_cfg().arch == ti.cpu else 1)
+        self.lanes = int(lanes) if lanes else (4 if ti.cfg.arch == ti.cpu else 1)
         # one material: its law is read once per group of pairs, not once per pair
         self.n_materials = len(model.materials.materials)
         caps = caps or default_capacities(model, skin, levels)

@@ -80,7 +80,7 @@ def ensure(cfg: RuntimeConfig) -> str:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
         ti.init(arch=arch, **kwargs)
-    chosen = ti.lang.impl.current_cfg().arch
+    chosen = ti.cfg.arch
     _backend = "cuda" if chosen == ti.cuda else "cpu"
     if cfg.arch == "cuda" and _backend != "cuda":
         warnings.warn("simulation.arch = 'cuda' but no CUDA device is available; running on the CPU",

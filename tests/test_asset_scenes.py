@@ -20,7 +20,9 @@ def _load(path, **simulation):
     return scene, Simulation(scene.model, scene.settings, scene.regions, scene.record, scene.every)
 
 
-@pytest.mark.parametrize("path", SCENES, ids=[os.path.basename(p) for p in SCENES])
+# the Burgers creep scene's 300 steps run in the default run as part of its creep-law test
+@pytest.mark.parametrize("path", [pytest.param(p, marks=pytest.mark.slow) if p.endswith("burgers_creep.toml") else p
+                                  for p in SCENES], ids=[os.path.basename(p) for p in SCENES])
 def test_every_example_scene_runs(path):
     """Each example builds and runs 300 steps with a finite state and a balanced
     energy check (the run's health checks raise otherwise)."""

@@ -49,6 +49,7 @@ def test_accuracy_benchmark_at_the_default_step(tmp_path):
     assert (tmp_path / "acc.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow     # the accuracy benchmark runs in the default run at the default step
 def test_packing_accuracy_converges_to_the_reference_run():
     """A settled polydisperse bed under a sudden load: at the default 0.2 of the critical
     step the positions stay within 1e-3 of a radius and the peak contact force within 1 %

@@ -23,6 +23,7 @@ def _sim(scene):
     return Simulation(scene.model, scene.settings, scene.regions, scene.record, scene.every)
 
 
+@pytest.mark.slow     # bit-identical resume stays in the default run (test_checkpoint_of_a_scene_without_pairs_resumes)
 def test_resume_is_bit_identical(tmp_path):
     scene = _scene()
     ref = _sim(scene)
@@ -57,6 +58,7 @@ def test_checkpoint_of_another_scene_is_refused(tmp_path):
         sim.load_checkpoint(str(tmp_path / "junk.npz"))
 
 
+@pytest.mark.slow     # serial loops run in the default run (every deterministic test)
 def test_parallel_loops_agree_with_serial_ones():
     """The same settling run with every loop on two threads and on one: the same state up
     to round-off (summation order differs), so the parallel path is exercised by CI."""

@@ -132,6 +132,7 @@ def test_8_small_sphere_on_large_dense_sphere(material):
     assert np.max(np.abs(p1 - p0)) < 1e-9 * m1 * 0.2
 
 
+@pytest.mark.slow     # a sweep of impacts; tests 4-8 stay in the default run
 def test_shear_dashpot_moves_the_sticking_regime_towards_rigid_theory():
     """A stiffer shear dashpot (ζt) dissipates the tangential elastic rebound of a sticking
     contact, so test 4's small-angle results approach the rigid-body (perfectly sticking)

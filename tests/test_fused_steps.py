@@ -31,6 +31,7 @@ class _Spy:
         return self.kernel(dt, alpha, fuse, dt_next)
 
 
+@pytest.mark.slow     # a 1 500-step pour run twice; fused steps run in every default test
 def test_fused_steps_change_nothing_beyond_round_off():
     steps = 1500
     sync = _pour(4, steps=0)

@@ -2,6 +2,7 @@
 neighbour pairs as a brute-force search, the same forces as the single-level grid, and
 contact history carried across rebuilds."""
 import numpy as np
+import pytest
 from scipy.spatial import cKDTree
 
 from dem import Material, SceneBuilder, Settings, Simulation, pairtable
@@ -114,6 +115,7 @@ def test_history_survives_rebuilds_in_the_multi_level_grid():
     assert sum(p in after for p in cross) > 0.9 * len(cross)
 
 
+@pytest.mark.slow     # the level grid's pairs and forces stay in the default run
 def test_resting_on_an_incline_of_large_balls_does_not_creep():
     """A small ball resting (friction and rolling resistance) on a bed of large balls glued
     as one clump (another grid level), under gravity tilted 10° from the bed normal: with

@@ -25,18 +25,21 @@ def _pour(lanes, steps=1500):
     b.set_pair("soft", "steel", model="linear", normal_stiffness=4e3, shear_stiffness=3e3)
     n = 401                                  # an odd count of balls and of pairs
     g = np.stack(np.meshgrid(np.arange(8), np.arange(8), np.arange(7), indexing="ij"), -1).reshape(-1, 3)[:n]
+    # 2.1 mm lattice, ±0.2 mm jitter: neighbours start in contact (overlaps up to 0.22 of a
+    # radius), and a few corner balls just touch the mould (11.4 mm; up to 0.09 of a radius)
     pos = (g - [3.5, 3.5, 0]) * 2.1e-3 + [0, 0, 1.5e-3] + rng.uniform(-2e-4, 2e-4, (n, 3))
     for k in range(n):
         b.add_ball(float(rng.uniform(0.8e-3, 1.0e-3)), pos[k], rng.normal(0, 0.05, 3), rng.normal(0, 20, 3),
                    material="stone" if k % 3 else "soft")
     b.add_plane([0, 0, 0], [0, 0, 1], material="steel", name="floor")
-    b.add_cylinder([0, 0, 0], [0, 0, 1], 1.0e-2, material="steel", name="mould")
+    b.add_cylinder([0, 0, 0], [0, 0, 1], 1.14e-2, material="steel", name="mould")
     sim = Simulation(b.finalize(energy=True),
                      Settings(dt=2e-6, energy=True, local_damping=0.1, lanes=lanes, deterministic=True))
     sim.run(steps=steps)
     return sim
 
 
+@pytest.mark.slow     # four lanes (the default) run in every other test
 def test_lane_count_changes_nothing_beyond_round_off():
     one = _pour(1)
     a1 = one.engine.ball_arrays()

@@ -64,6 +64,7 @@ def _scene_run(name, precision, steps):
     return sim
 
 
+@pytest.mark.slow     # mixed precision stays in the default run (impact, creep)
 def test_mixed_clump_pour_follows_f64_with_walls_and_clumps(capfd):
     """Clumps (f64 centroids) poured onto a floor inside a cylinder (f64 wall points):
     after 1 500 steps the clump centroids agree with the f64 run within 1e-7 m, and no
@@ -78,6 +79,7 @@ def test_mixed_clump_pour_follows_f64_with_walls_and_clumps(capfd):
     assert "may lose precision" not in capfd.readouterr().err
 
 
+@pytest.mark.slow     # mixed precision stays in the default run (impact, creep)
 def test_mixed_burgers_link_follows_f64():
     """The Burgers link's state (Kelvin and Maxwell displacements) is f32 in mixed: after
     1 000 steps of the loading transient the link force is within 2e-4 of the f64 run
@@ -88,6 +90,7 @@ def test_mixed_burgers_link_follows_f64():
     assert np.abs(fa - fb).max() <= 2e-4 * np.abs(fb).max()
 
 
+@pytest.mark.slow     # mixed precision stays in the default run (impact, creep)
 def test_mixed_mesh_floor_matches_plane(capfd):
     """A ball bouncing on a two-triangle mesh floor (f64 vertices) feels what a plane gives,
     in mixed precision as in f64, without silent narrowing in the mesh kernels (Taichi

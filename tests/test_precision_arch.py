@@ -31,7 +31,7 @@ def test_f32_matches_f64_and_hertz():
 
 def test_cuda_request_falls_back_to_cpu_without_a_gpu():
     import taichi as ti
-    if ti.lang.impl.current_cfg().arch == ti.cuda:      # pragma: no cover - GPU machines
+    if ti.cfg.arch == ti.cuda:      # pragma: no cover - GPU machines
         pytest.fail("this test expects a machine without CUDA")
     with pytest.warns(RuntimeWarning, match="no CUDA device"):
         sim = _impact("f64", arch="cuda")

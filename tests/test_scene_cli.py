@@ -42,6 +42,7 @@ def test_run_writes_run_directory_matching_hertz(tmp_path, capsys):
     assert res2["final"] == pytest.approx(res["final"], rel=1e-12)
 
 
+@pytest.mark.slow     # checkpoint resume is in the default run (test_checkpoint)
 def test_resume_from_checkpoint_continues_the_run(tmp_path):
     cfg = scenefile.load_toml(SCENE)
     cfg["simulation"]["duration"] = 3.0e-5
@@ -137,6 +138,7 @@ def test_demo_writes_a_settled_bed(tmp_path, capsys):
     assert "porosity" in capsys.readouterr().out
 
 
+@pytest.mark.slow     # the scene keys are validated in the default run
 def test_threads_key_picks_serial_or_parallel_loops():
     from dem.simulation import Simulation
     for value, serial in (("serial", True), ("parallel", False), ("auto", True)):

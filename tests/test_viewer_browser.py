@@ -103,6 +103,7 @@ def viewer_process():
     proc.stdout.close()
 
 
+@pytest.mark.slow     # Chromium page load: the viser scene tree is checked in the default run
 def test_the_page_shows_particles_force_chains_and_obeys_pause(viewer_process, tmp_path):
     from playwright.sync_api import sync_playwright
     url, log = viewer_process
@@ -171,6 +172,7 @@ def test_the_page_shows_particles_force_chains_and_obeys_pause(viewer_process, t
             browser.close()
 
 
+@pytest.mark.slow     # Chromium page load: the viser scene tree is checked in the default run
 def test_a_recording_plays_back_in_the_browser_without_python(tmp_path):
     """``mastic view --headless-steps N --record`` then ``--play --export-html``: the HTML file
     opens from disk (no server) and its scene tree holds the recorded particles."""

@@ -33,6 +33,20 @@ def drive(s, v, script):
     assert not v.errors
 
 
+def _wait_streaming(s, v, timeout=180.0):
+    """Wait until every kernel a running demo uses has been compiled and run: past the first
+    health check (every 200 steps) and history rows (every 100), then a few snapshots more.
+    On a cold kernel cache with every core busy the first compiles take tens of seconds, and a
+    rate measured across them says nothing about streaming."""
+    end = time.perf_counter() + timeout
+    while time.perf_counter() < end and s.step < 450:
+        time.sleep(0.05)
+    assert s.step >= 450, f"the demo reached only step {s.step} in {timeout} s"
+    n = len(v.received)
+    while time.perf_counter() < end and len(v.received) < n + 5:
+        time.sleep(0.05)
+
+
 def _rate_between(v, t0, t1):
     times = [t for t, _ in v.received if t0 <= t <= t1]
     return len(times) / (t1 - t0)
@@ -43,7 +57,7 @@ def test_snapshots_arrive_at_the_configured_rate():
 
     def script(s):
         assert s.wait_state("running", 120)
-        time.sleep(1.0)                                 # past the first chunk (kernel compilation)
+        _wait_streaming(s, v)                           # past the kernel compilations
         t0 = time.perf_counter()
         time.sleep(2.5)
         t1 = time.perf_counter()
