@@ -15,7 +15,12 @@ with warnings.catch_warnings():
     warnings.simplefilter("ignore", DeprecationWarning)
     import taichi as ti
 
+from . import frontend_cache
 from .errors import ConfigError
+
+# a memo of two pure steps of Taichi's kernel front end (source positions, function
+# sources): the same kernels, compiled in less time; see dem/frontend_cache.py
+frontend_cache.install()
 
 
 @dataclass(frozen=True)

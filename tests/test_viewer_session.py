@@ -88,7 +88,7 @@ def test_pause_stops_the_step_counter_and_resume_restarts_it():
     def script(s):
         assert s.wait_state("running", 120)
         time.sleep(0.5)
-        s.pause().result(30)
+        s.pause().result(120)                           # at the end of the chunk (maybe compiling)
         assert s.state == "paused"
         paused_at = s.step
         n = len(v.received)
@@ -100,7 +100,9 @@ def test_pause_stops_the_step_counter_and_resume_restarts_it():
         assert s.state == "paused" and s.step == paused_at + 37
         assert v.received[-1][1] == paused_at + 37
         s.resume().result(10)
-        time.sleep(1.0)
+        deadline = time.perf_counter() + 60            # the first history row and health check
+        while s.step <= paused_at + 37 and time.perf_counter() < deadline:   # may compile first
+            time.sleep(0.05)
         assert s.state == "running" and s.step > paused_at + 37
         s.stop().result(10)
         assert s.state == "stopped"

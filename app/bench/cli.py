@@ -53,9 +53,13 @@ def _accuracy(args) -> int:
 def _compile(args) -> int:
     from .other import compile_times
     from .throughput import write_json
-    res = compile_times()
-    print(f"start-up of a 500-ball scene (import + compile + 5 steps): cold {res['seconds']['cold']:.1f} s, "
-          f"warm {res['seconds']['warm']:.1f} s")
+    if args.turns < 1:
+        raise ConfigError("--turns", args.turns, "must be ≥ 1")
+    res = compile_times(args.turns)
+    sec, up = res["seconds"], res["speedup_of_memo"]
+    print(f"start-up of a 500-ball scene (import + compile + 5 steps): cold {sec['cold']:.1f} s, "
+          f"warm {sec['warm']:.1f} s; without the front-end memo cold {sec['cold_without_memo']:.1f} s, "
+          f"warm {sec['warm_without_memo']:.1f} s (memo {up['cold']:.2f} x cold, {up['warm']:.2f} x warm)")
     if args.json:
         write_json(args.json, res)
     return 0
@@ -109,6 +113,9 @@ def add_subcommand(sub) -> None:
     g.add_argument("--steps", type=int, default=500, help="time steps (default 500)")
     g.add_argument("--json", help="write the figures to this JSON file")
     g.set_defaults(func=_agreement)
-    c = bs.add_parser("compile", help="cold and warm (offline cache) start-up time of a typical scene")
-    c.add_argument("--json")
+    c = bs.add_parser("compile", help="cold and warm (offline cache) start-up time of a typical scene, "
+                                      "with and without the front-end memo")
+    c.add_argument("--turns", type=int, default=1,
+                   help="times the runs with and without the memo take turns; medians (default 1)")
+    c.add_argument("--json", help="write the figures to this JSON file")
     c.set_defaults(func=_compile)

@@ -18,15 +18,29 @@ print(json.dumps({"seconds": time.perf_counter() - t0}))
 """
 
 
-def compile_times() -> dict:
-    """Start-up of a typical scene (import, compile, 5 steps) with a cold and a warm cache."""
+def compile_times(turns: int = 1) -> dict:
+    """Start-up of a typical scene (import, compile, 5 steps; s) with a cold and a warm
+    offline cache, with Mastic's front-end memo (dem/frontend_cache.py) and without it
+    (``MASTIC_FRONTEND_CACHE=0``, the baseline measured in the same call). The two kinds take
+    turns ``turns`` times, each in its own cache directory; medians are reported."""
+    import json
+    import statistics
     import tempfile
-    out = {}
-    with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=cache)
-        for label in ("cold", "warm"):
-            p = subprocess.run([sys.executable, "-c", _COMPILE_SNIPPET], capture_output=True, text=True, env=env,
-                               cwd=os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
-            line = [l for l in p.stdout.splitlines() if l.startswith("{")]
-            out[label] = float(__import__("json").loads(line[-1])["seconds"]) if line else None
-    return {"benchmark": "compile", "seconds": out}
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    runs: dict = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for turn in range(int(turns)):
+            for memo in ("1", "0"):
+                cache = os.path.join(tmp, f"{memo}-{turn}")
+                env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=cache, MASTIC_FRONTEND_CACHE=memo)
+                for label in ("cold", "warm"):
+                    p = subprocess.run([sys.executable, "-c", _COMPILE_SNIPPET], capture_output=True, text=True,
+                                       env=env, cwd=root)
+                    line = [l for l in p.stdout.splitlines() if l.startswith("{")]
+                    if not line:
+                        raise RuntimeError(f"the start-up run failed: {p.stderr.strip().splitlines()[-1:]}")
+                    key = label if memo == "1" else f"{label}_without_memo"
+                    runs.setdefault(key, []).append(float(json.loads(line[-1])["seconds"]))
+    seconds = {k: statistics.median(v) for k, v in runs.items()}
+    ratio = {k: seconds[f"{k}_without_memo"] / seconds[k] for k in ("cold", "warm")}
+    return {"benchmark": "compile", "seconds": seconds, "runs": runs, "speedup_of_memo": ratio}
