@@ -9,12 +9,13 @@ functions hundreds of times per kernel, so a start-up spent about half of its fr
 on these two steps (39 508 position messages for 5 922 distinct source positions in a
 500-ball demo scene).
 
-Both are pure functions of their inputs, so they are memoised here:
+These are pure functions of their inputs, so they are memoised here:
 - the position message, keyed by everything it reads (file, function, line offset and
   indent, the node's type and span, the first body line of a compound statement, and the
   source lines of the span themselves);
 - a function's source file and lines, keyed by the function object (a redefined function,
-  as in a notebook cell run again, is a new object and is read afresh).
+  as in a notebook cell run again, is a new object and is read afresh);
+- the re-filled and dedented source lines of a function, keyed by the text itself.
 
 The memoised results are the very strings Taichi would build, so kernels, their offline
 cache keys and compile-error messages are unchanged (tests/test_frontend_cache.py compares
@@ -62,6 +63,7 @@ def install() -> bool:
     context.get_pos_info = _memoised_position(context.get_pos_info)
     kernel_impl.getsourcefile, kernel_impl.getsourcelines = _memoised_source(kernel_impl.getsourcefile,
                                                                              kernel_impl.getsourcelines)
+    kernel_impl.textwrap = MemoTextwrap()
     _installed = True
     return True
 
@@ -101,4 +103,21 @@ def _memoised_source(source_file, source_lines):
         src, start = lines[func]
         return list(src), start              # a fresh list: the caller rewrites its lines
 
+    getsourcelines.sources = lines           # for the tests: the sources read
     return getsourcefile, getsourcelines
+
+
+class MemoTextwrap:
+    """Stands in for the ``textwrap`` module inside Taichi's kernel_impl, which re-fills every
+    source line and re-dedents every function at each inlined call: ``fill`` and ``dedent``
+    memoised on their arguments, everything else the module's own."""
+
+    def __init__(self):
+        import functools
+        import textwrap
+        self._module = textwrap
+        self.fill = functools.lru_cache(maxsize=1 << 16)(textwrap.fill)
+        self.dedent = functools.lru_cache(maxsize=1 << 12)(textwrap.dedent)
+
+    def __getattr__(self, name):
+        return getattr(self._module, name)

@@ -63,6 +63,22 @@ def _bad_helper(x):
     return x + _no_such_name    # noqa: F821 - the compile error under test
 
 
+def test_the_refilled_and_dedented_sources_are_textwraps_own():
+    """Every function source read so far (each test worker has compiled engines by now or
+    compiles one here) re-filled and dedented through the memo, against textwrap itself."""
+    import textwrap
+    test_every_position_message_of_an_engine_compile_is_taichis_own()
+    memo = kernel_impl.textwrap
+    assert isinstance(memo, frontend_cache.MemoTextwrap)
+    assert memo.fill.cache_info().hits > memo.fill.cache_info().misses   # lines repeat at each inline
+    sources = kernel_impl.getsourcelines.sources
+    assert len(sources) > 50
+    for src, _ in sources.values():
+        filled = [memo.fill(line, tabsize=4, width=9999) for line in src]
+        assert filled == [textwrap.fill(line, tabsize=4, width=9999) for line in src]
+        assert memo.dedent("\n".join(filled)) == textwrap.dedent("\n".join(filled))
+
+
 def test_a_compile_error_still_names_its_line_and_source():
     line = inspect.getsourcelines(_bad_helper)[1] + 2
 
