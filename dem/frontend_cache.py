@@ -1,13 +1,13 @@
-"""Cheaper start-up: memoise two pure steps of Taichi's kernel front end.
+"""Cheaper start-up: memoise three pure steps of Taichi's kernel front end.
 
 Taichi turns each kernel into IR by walking its Python AST, and inlines every ``ti.func``
 by walking that function's AST again at each call site. On every visited node it formats a
 source-position message (file, line and a caret line wrapped by ``textwrap``) for error
 reports and debug info, and for every inlined call it reads the function's source again
-through ``inspect``. Mastic's engine inlines its contact laws, lane helpers and wall
-functions hundreds of times per kernel, so a start-up spent about half of its front-end time
-on these two steps (39 508 position messages for 5 922 distinct source positions in a
-500-ball demo scene).
+through ``inspect`` and re-fills and dedents its lines through ``textwrap``. Mastic's engine
+inlines its contact laws, lane helpers and wall functions hundreds of times per kernel, so a
+start-up spent about half of its front-end time on the first two of these steps (39 508
+position messages for 5 922 distinct source positions in a 500-ball demo scene).
 
 These are pure functions of their inputs, so they are memoised here:
 - the position message, keyed by everything it reads (file, function, line offset and
@@ -31,7 +31,7 @@ _installed = False
 
 
 def supported() -> bool:
-    """Whether this Taichi has the two front-end steps in the form memoised here."""
+    """Whether this Taichi has the front-end steps in the form memoised here."""
     import taichi as ti
     try:
         from taichi.lang import kernel_impl
@@ -41,7 +41,8 @@ def supported() -> bool:
     return (tuple(ti.__version__[:2]) == (1, 7)
             and callable(getattr(ast_transformer_utils.ASTTransformerContext, "get_pos_info", None))
             and callable(getattr(kernel_impl, "getsourcelines", None))
-            and callable(getattr(kernel_impl, "getsourcefile", None)))
+            and callable(getattr(kernel_impl, "getsourcefile", None))
+            and callable(getattr(getattr(kernel_impl, "textwrap", None), "fill", None)))
 
 
 def enabled() -> bool:

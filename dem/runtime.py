@@ -18,8 +18,8 @@ with warnings.catch_warnings():
 from . import frontend_cache
 from .errors import ConfigError
 
-# a memo of two pure steps of Taichi's kernel front end (source positions, function
-# sources): the same kernels, compiled in less time; see dem/frontend_cache.py
+# a memo of pure steps of Taichi's kernel front end (source positions, function sources,
+# their re-filled lines): the same kernels, compiled in less time; see dem/frontend_cache.py
 frontend_cache.install()
 
 

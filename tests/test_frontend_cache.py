@@ -12,6 +12,18 @@ from dem import SceneBuilder, Settings, Simulation, frontend_cache
 from helpers import hertz
 
 
+def _compile_an_engine():
+    """Build and run a small scene: a new engine transforms all of its kernels."""
+    b = SceneBuilder()
+    b.add_material(hertz("m", 1e8, 0.3, 2500.0, mu=0.4, e=0.5, mur=0.05))
+    for k in range(3):
+        b.add_ball(0.002, [0.0, 0.0, 0.003 + 0.0041 * k], [0, 0, -0.1], material="m")
+    b.add_plane([0, 0, 0], [0, 0, 1], material="m")
+    b.add_cylinder([0, 0, 0], [0, 0, 1], 0.01, material="m")
+    sim = Simulation(b.finalize(), Settings(gravity=(0, 0, -9.81), local_damping=0.1))
+    sim.run(steps=20)
+
+
 def test_the_memo_is_installed_on_this_taichi():
     assert frontend_cache.supported() and frontend_cache.install()
     assert hasattr(ast_transformer_utils.ASTTransformerContext.get_pos_info, "messages")
@@ -30,14 +42,7 @@ def test_every_position_message_of_an_engine_compile_is_taichis_own():
 
     ast_transformer_utils.ASTTransformerContext.get_pos_info = checked
     try:
-        b = SceneBuilder()
-        b.add_material(hertz("m", 1e8, 0.3, 2500.0, mu=0.4, e=0.5, mur=0.05))
-        for k in range(3):
-            b.add_ball(0.002, [0.0, 0.0, 0.003 + 0.0041 * k], [0, 0, -0.1], material="m")
-        b.add_plane([0, 0, 0], [0, 0, 1], material="m")
-        b.add_cylinder([0, 0, 0], [0, 0, 1], 0.01, material="m")
-        sim = Simulation(b.finalize(), Settings(gravity=(0, 0, -9.81), local_damping=0.1))
-        sim.run(steps=20)
+        _compile_an_engine()
     finally:
         ast_transformer_utils.ASTTransformerContext.get_pos_info = memo
     # a new engine compiles (transforms) all of its kernels again, inlining each ti.func at
@@ -58,16 +63,11 @@ def test_a_function_source_is_read_once_and_handed_out_as_a_fresh_list():
     assert kernel_impl.getsourcefile(f) == inspect.getsourcefile(f)
 
 
-@ti.func
-def _bad_helper(x):
-    return x + _no_such_name    # noqa: F821 - the compile error under test
-
-
 def test_the_refilled_and_dedented_sources_are_textwraps_own():
-    """Every function source read so far (each test worker has compiled engines by now or
-    compiles one here) re-filled and dedented through the memo, against textwrap itself."""
+    """Every function source read so far (an engine compiled here, and whatever this test
+    worker compiled before) re-filled and dedented through the memo, against textwrap itself."""
     import textwrap
-    test_every_position_message_of_an_engine_compile_is_taichis_own()
+    _compile_an_engine()
     memo = kernel_impl.textwrap
     assert isinstance(memo, frontend_cache.MemoTextwrap)
     assert memo.fill.cache_info().hits > memo.fill.cache_info().misses   # lines repeat at each inline
@@ -77,6 +77,11 @@ def test_the_refilled_and_dedented_sources_are_textwraps_own():
         filled = [memo.fill(line, tabsize=4, width=9999) for line in src]
         assert filled == [textwrap.fill(line, tabsize=4, width=9999) for line in src]
         assert memo.dedent("\n".join(filled)) == textwrap.dedent("\n".join(filled))
+
+
+@ti.func
+def _bad_helper(x):
+    return x + _no_such_name    # noqa: F821 - the compile error under test
 
 
 def test_a_compile_error_still_names_its_line_and_source():

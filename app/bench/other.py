@@ -5,6 +5,8 @@ import os
 import subprocess
 import sys
 
+from dem.errors import MasticError
+
 _COMPILE_SNIPPET = """
 import time, json, sys
 t0 = time.perf_counter()
@@ -38,7 +40,8 @@ def compile_times(turns: int = 1) -> dict:
                                        env=env, cwd=root)
                     line = [l for l in p.stdout.splitlines() if l.startswith("{")]
                     if not line:
-                        raise RuntimeError(f"the start-up run failed: {p.stderr.strip().splitlines()[-1:]}")
+                        last = (p.stderr.strip().splitlines() or ["no output"])[-1]
+                        raise MasticError(f"bench compile: the start-up run ({label}, memo {memo}) failed: {last}")
                     key = label if memo == "1" else f"{label}_without_memo"
                     runs.setdefault(key, []).append(float(json.loads(line[-1])["seconds"]))
     seconds = {k: statistics.median(v) for k, v in runs.items()}
