@@ -1,7 +1,18 @@
 """Shared fixtures: one Taichi runtime per session (CPU, f64)."""
+import os
 import warnings
 
 import pytest
+
+# Each xdist worker keeps an offline kernel cache of its own: two processes sharing one cache
+# fight over its file lock ("Lock .../ticache.lock failed" warnings), and the loser compiles in
+# memory without storing the kernel, so the next engine pays the compile again. CLI
+# subprocesses that a test starts inherit the worker's folder; they never run at the same
+# time as their worker's own kernels.
+_worker = os.environ.get("PYTEST_XDIST_WORKER")
+if _worker and "TI_OFFLINE_CACHE_FILE_PATH" not in os.environ:
+    os.environ["TI_OFFLINE_CACHE_FILE_PATH"] = os.path.join(
+        os.path.expanduser("~"), ".cache", "taichi", f"ticache-tests-{_worker}")
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore", DeprecationWarning)
