@@ -2,12 +2,21 @@
 
 Public API: ``Material``, ``SceneBuilder``, ``Settings``, ``Simulation``, ``Region``.
 """
+import importlib
+
 from .errors import ConfigError, MasticError, NumericalError
-from .materials import Material
-from .builder import SceneBuilder
-from .measure import Region
-from .simulation import Settings, Simulation
-from . import scenefile
+
+# The engine's names load on first use, so the Taichi-free modules (errors, atomic) can be
+# imported by shapes/ and the command line without starting Taichi.
+_LAZY = {"Material": "materials", "SceneBuilder": "builder", "Region": "measure", "Settings": "simulation",
+         "Simulation": "simulation", "scenefile": None}
 
 __all__ = ["ConfigError", "MasticError", "NumericalError", "Material", "SceneBuilder", "Region",
            "Settings", "Simulation", "scenefile"]
+
+
+def __getattr__(name):
+    if name not in _LAZY:
+        raise AttributeError(f"module 'dem' has no attribute {name!r}")
+    module = importlib.import_module(f".{_LAZY[name] or name}", __name__)
+    return module if _LAZY[name] is None else getattr(module, name)

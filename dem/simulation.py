@@ -6,15 +6,13 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
-import os
-import tempfile
 import time as _time
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
-from . import runtime
+from . import atomic, runtime
 from .engine import Engine, grown
 from .errors import CapacityError, ConfigError, NumericalError
 from .history import History, parse
@@ -510,14 +508,6 @@ class Simulation:
 
 
 def write_npz_atomic(path: str, arrays: dict) -> None:
-    """Write arrays to ``path`` (.npz) via a temporary file and rename."""
-    d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".npz", dir=d)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Write arrays to ``path`` (.npz) via a temporary file and rename (umask mode)."""
+    with atomic.replacing(path) as fh:
+        np.savez(fh, **arrays)

@@ -132,10 +132,7 @@ def plot(res: dict, path: str) -> None:
     ax.set_title("Error against run time (labels: fraction of the critical step)")
     ax.legend(fontsize=7)
     fig.tight_layout()
-    import os
-    import tempfile
-    fd, tmp = tempfile.mkstemp(suffix=".png", dir=os.path.dirname(os.path.abspath(path)))
-    os.close(fd)
-    fig.savefig(tmp, dpi=120)
+    from dem import atomic
+    with atomic.replacing(path) as fh:
+        fig.savefig(fh, format="png", dpi=120)
     plt.close(fig)
-    os.replace(tmp, path)

@@ -212,8 +212,5 @@ def report(res: dict) -> str:
 
 
 def write_json(path: str, data: dict) -> None:
-    d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=d)
-    with os.fdopen(fd, "w") as fh:
-        json.dump(data, fh, indent=2)
-    os.replace(tmp, path)
+    from dem import atomic
+    atomic.write_text(path, json.dumps(data, indent=2))
