@@ -18,9 +18,11 @@ import warnings
 
 def _run(args) -> int:
     from dem import scenefile
+    from .rundir import sigterm_raises
     from .runner import run_scene
     scene = scenefile.load(args.scene)
-    res = run_scene(scene, args.out, overwrite=args.overwrite, quiet=args.quiet, resume=args.resume)
+    with sigterm_raises():
+        res = run_scene(scene, args.out, overwrite=args.overwrite, quiet=args.quiet, resume=args.resume)
     print(f"{res['steps']} steps, {res['simulated_time']:.6g} s simulated in {res['wall_time']:.3g} s "
           f"({res['particle_steps_per_second']:.3g} particle-steps/s) -> {os.path.abspath(args.out)}")
     return 0
@@ -28,7 +30,10 @@ def _run(args) -> int:
 
 def _demo(args) -> int:
     from .demo import run_demo
-    res = run_demo(args.out, count=args.balls, duration=args.duration, overwrite=args.overwrite, quiet=args.quiet)
+    from .rundir import sigterm_raises
+    with sigterm_raises():
+        res = run_demo(args.out, count=args.balls, duration=args.duration, overwrite=args.overwrite,
+                       quiet=args.quiet)
     bed = res["bed"]
     print(f"settled bed of {res['balls']} spheres in a Ø{bed['mould_diameter'] * 1000:.0f} mm mould: "
           f"porosity {bed['porosity']:.3f}, coordination number {bed['coordination_number']:.2f}, "
@@ -38,25 +43,29 @@ def _demo(args) -> int:
     return 0
 
 
+OVERWRITE_HELP = ("replace an earlier run directory (one with status.json and only run files; never the "
+                  "current folder, the scene file's folder or a folder of other files)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from dem.scenefile import reference
     p = argparse.ArgumentParser(prog="mastic", description="Mastic: DEM virtual laboratory for asphalt mixtures")
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run a scene file", formatter_class=argparse.RawDescriptionHelpFormatter,
                        description="Run a TOML scene file and write a run directory (config.toml, "
-                                   "history.csv, result.json, checkpoint.npz).",
+                                   "history.csv, result.json, checkpoint.npz, status.json).",
                        epilog=reference())
     r.add_argument("scene", help="scene file (TOML)")
     r.add_argument("--out", required=True, help="run directory to write")
     r.add_argument("--resume", help="checkpoint.npz of an earlier run of the same scene to continue from")
-    r.add_argument("--overwrite", action="store_true", help="replace an existing run directory")
+    r.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_run)
     d = sub.add_parser("demo", help="pour spheres into a cylinder and measure the settled bed")
     d.add_argument("--out", default="mastic-demo", help="run directory to write (default: mastic-demo)")
     d.add_argument("--balls", type=int, default=2000, help="number of spheres (default 2000)")
     d.add_argument("--duration", type=float, default=0.5, help="simulated time in s (default 0.5)")
-    d.add_argument("--overwrite", action="store_true", help="replace an existing run directory")
+    d.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     d.add_argument("--quiet", action="store_true", help="no progress bar")
     d.set_defaults(func=_demo)
     from shapes.cli import add_subcommands
@@ -76,6 +85,7 @@ def dispatch(args) -> int:
     """Run a parsed sub-command; user errors become one line on stderr and exit code 2."""
     warnings.filterwarnings("ignore", category=DeprecationWarning, module="taichi")
     from dem.errors import MasticError
+    from .rundir import Terminated
     try:
         return int(args.func(args) or 0)
     except MasticError as exc:
@@ -84,6 +94,9 @@ def dispatch(args) -> int:
     except KeyboardInterrupt:
         print("mastic: interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        print("mastic: terminated", file=sys.stderr)
+        return 143     # 128 + SIGTERM, as a shell reports a process it killed
 
 
 if __name__ == "__main__":

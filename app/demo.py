@@ -86,5 +86,5 @@ def run_demo(out: str, count: int = 2000, duration: float = 0.5, overwrite: bool
         rd.write_text("history.csv", sim.history.to_csv())
         rd.write_json("result.json", res)
         sim.save_checkpoint(rd.path("checkpoint.npz"))
-        rd.commit()
+        rd.commit(command="demo")
     return res

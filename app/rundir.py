@@ -1,32 +1,132 @@
-"""Run directories (DESIGN.md contract 2), written atomically.
+"""Run directories (DESIGN.md contract 2), written atomically and never over anyone's files.
 
-Files go to a hidden temporary folder beside the target; ``commit()`` renames it into
-place, so a failed or interrupted run leaves no partial directory behind.
+Files go to a hidden temporary folder beside the target; ``commit()`` marks it with
+``status.json`` (app/runstatus.py) and swaps it into place, so a failed or interrupted run
+leaves no partial directory behind and a failed rerun leaves the earlier results intact.
+An existing folder is replaced only with ``overwrite`` and only when it is a Mastic run
+directory holding nothing but run files; the current directory, its parents, the folder of
+the scene file, its parents and the home directory are never replaced.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
-import tempfile
+import signal
+import threading
+from typing import Iterable
 
 import numpy as np
 
+from dem import atomic
 from dem.errors import ConfigError
+from . import runstatus
+
+
+class Terminated(BaseException):
+    """SIGTERM arrived during a run; raised so that cleanup (``with`` blocks) runs.
+    A BaseException, like KeyboardInterrupt, so ``except Exception`` does not swallow it."""
+
+
+@contextlib.contextmanager
+def sigterm_raises():
+    """Within the block SIGTERM raises ``Terminated`` in the main thread instead of killing
+    the process, so a RunDirectory discards its temporary folder. A second SIGTERM during
+    that cleanup is ignored. Elsewhere than the main thread the block does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        raise Terminated()
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _within(path: str, folder: str) -> bool:
+    """Whether ``path`` is ``folder`` or inside it (both real, absolute)."""
+    return os.path.commonpath([path, folder]) == folder
+
+
+def protected_reason(out: str, protect: Iterable[str] = ()) -> str | None:
+    """Why the folder ``out`` must never be replaced, or None: it is the current directory
+    or a parent of it, the home directory, or holds (directly or below) a ``protect`` file."""
+    real = os.path.realpath(out)
+    cwd = os.path.realpath(os.getcwd())
+    if real == cwd:
+        return "is the current directory"
+    if _within(cwd, real):
+        return "is a parent of the current directory"
+    if real == os.path.realpath(os.path.expanduser("~")):
+        return "is the home directory"
+    for p in protect:
+        folder = os.path.dirname(os.path.realpath(p))
+        if real == folder:
+            return f"holds the scene file {os.path.basename(p)}"
+        if _within(folder, real):
+            return "is a parent of the scene file's folder"
+    return None
+
+
+def check_target(out: str, overwrite: bool, protect: Iterable[str] = (), given: str | None = None) -> None:
+    """Raise ConfigError (naming the folder and why) unless ``out`` is absent, an empty
+    folder, or (with ``overwrite``) a Mastic run directory holding only run files."""
+    given = out if given is None else given
+    if os.path.islink(out):
+        raise ConfigError("--out", given, "is a symbolic link; give the folder it points to, or a new folder")
+    if not os.path.exists(out):
+        return
+    if not os.path.isdir(out):
+        raise ConfigError("--out", given, "exists and is not a directory")
+    reason = protected_reason(out, protect)
+    if reason:
+        raise ConfigError("--out", given, f"{out} {reason}; a run never replaces it, choose a new folder")
+    if not os.listdir(out):
+        return
+    foreign = runstatus.foreign_entries(out)
+    if foreign:
+        shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5 else "")
+        raise ConfigError("--out", given, f"{out} is not a Mastic run directory (it holds {shown}, which a run "
+                                          "does not write); it is never replaced, choose a new folder")
+    if runstatus.read(out) is None:
+        raise ConfigError("--out", given, f"{out} has no {runstatus.NAME} marking it as a Mastic run directory; "
+                                          "it is never replaced, choose a new folder")
+    if not overwrite:
+        raise ConfigError("--out", given, f"{out} holds an earlier run; pass --overwrite to replace it")
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """Hold SIGINT and SIGTERM back for the few renames of a commit (delivered after it)."""
+    held = {signal.SIGINT, signal.SIGTERM}
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 class RunDirectory:
-    """Collects the files of a run; use as a context manager and call ``commit()``."""
+    """Collects the files of a run; use as a context manager and call ``commit()``.
 
-    def __init__(self, out: str, overwrite: bool = False):
+    out: the run directory to write; overwrite: replace an earlier run directory there;
+    protect: files (the scene file) whose folder and its parents are never replaced.
+    """
+
+    def __init__(self, out: str, overwrite: bool = False, protect: Iterable[str] = ()):
+        self.given = out
         self.out = os.path.abspath(out)
-        if os.path.exists(self.out) and not os.path.isdir(self.out):
-            raise ConfigError("--out", out, "exists and is not a directory")
-        if os.path.isdir(self.out) and os.listdir(self.out) and not overwrite:
-            raise ConfigError("--out", out, "directory exists and is not empty; pass --overwrite to replace it")
+        self.overwrite = overwrite
+        self.protect = [os.path.abspath(p) for p in protect]
+        check_target(self.out, overwrite, self.protect, out)
         parent = os.path.dirname(self.out)
         os.makedirs(parent, exist_ok=True)
-        self.tmp = tempfile.mkdtemp(prefix=f".{os.path.basename(self.out)}.tmp-", dir=parent)
+        self.tmp = atomic.make_temp_dir(parent, f".{os.path.basename(self.out)}.tmp-")
         self.committed = False
 
     def path(self, name: str) -> str:
@@ -39,15 +139,25 @@ class RunDirectory:
     def write_json(self, name: str, data) -> None:
         self.write_text(name, json.dumps(_plain(data), indent=2, allow_nan=True) + "\n")
 
-    def commit(self) -> str:
-        if os.path.isdir(self.out):
-            old = self.out + ".old-" + os.path.basename(self.tmp)
-            os.replace(self.out, old)
-            os.replace(self.tmp, self.out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(self.tmp, self.out)
-        self.committed = True
+    def commit(self, **status) -> str:
+        """Mark the run complete (status.json with ``status`` fields) and swap it into place;
+        the target is checked again, as files may have arrived there during the run."""
+        runstatus.write(self.tmp, "complete", **status)
+        check_target(self.out, self.overwrite, self.protect, self.given)
+        with _signals_held():
+            if os.path.isdir(self.out):
+                head, name = os.path.split(self.tmp)
+                old = os.path.join(head, name.replace(".tmp-", ".old-", 1))
+                os.replace(self.out, old)
+                try:
+                    os.replace(self.tmp, self.out)
+                except BaseException:
+                    os.replace(old, self.out)
+                    raise
+                shutil.rmtree(old, ignore_errors=True)
+            else:
+                os.replace(self.tmp, self.out)
+            self.committed = True
         return self.out
 
     def discard(self) -> None:

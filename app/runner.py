@@ -71,8 +71,9 @@ def summary(sim: Simulation, extra: dict | None = None) -> dict:
 
 def run_scene(scene: Scene, out: str, overwrite: bool = False, quiet: bool = False, resume: str | None = None,
               label: str = "mastic run") -> dict:
-    """Run ``scene`` and write its run directory; returns the result summary."""
-    with RunDirectory(out, overwrite) as rd:
+    """Run ``scene`` and write its run directory; returns the result summary. The folder of
+    the scene file (``scene.path``) and its parents are never replaced."""
+    with RunDirectory(out, overwrite, protect=[scene.path] if scene.path else ()) as rd:
         sim = Simulation(scene.model, scene.settings, scene.regions, scene.record, scene.every)
         if resume:
             sim.load_checkpoint(resume)
@@ -92,5 +93,5 @@ def run_scene(scene: Scene, out: str, overwrite: bool = False, quiet: bool = Fal
         rd.write_json("result.json", res)
         if scene.checkpoint:
             sim.save_checkpoint(rd.path("checkpoint.npz"))
-        rd.commit()
+        rd.commit(command="run")
     return res

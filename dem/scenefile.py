@@ -318,6 +318,7 @@ class Scene:
     steps: int | None = None
     duration: float | None = None
     checkpoint: bool = True
+    path: str | None = None     # the scene file it was loaded from, if any
 
 
 def _template_path(name: str, base_dir: str, key: str) -> str:
@@ -439,7 +440,9 @@ def _add_bonds(b: SceneBuilder, bd: dict, where: str, regions: dict) -> None:
 
 def load(path: str) -> Scene:
     """Load and validate a scene file."""
-    return build(resolve(load_toml(path)), os.path.dirname(os.path.abspath(path)))
+    scene = build(resolve(load_toml(path)), os.path.dirname(os.path.abspath(path)))
+    scene.path = os.path.abspath(path)
+    return scene
 
 
 def reference() -> str:

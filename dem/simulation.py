@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
+import os
 import time as _time
 from dataclasses import dataclass
 from typing import Callable
@@ -21,6 +22,9 @@ from .model import Model
 from .timestep import critical_step
 
 CHECKPOINT_VERSION = 1
+# arrays looked for before the engine reads the rest (a file without them is not a checkpoint)
+CHECKPOINT_KEYS = ("meta_version", "meta_step", "meta_time", "meta_dt", "meta_energy0", "meta_fingerprint",
+                   "meta_history", "meta_history_columns", "n_pairs", "n_wall_entries", "tri_cand")
 
 
 @dataclass
@@ -480,13 +484,25 @@ class Simulation:
         write_npz_atomic(path, snap)
 
     def load_checkpoint(self, path: str) -> None:
-        """Resume from a checkpoint written by ``save_checkpoint`` for the same scene."""
+        """Resume from a checkpoint written by ``save_checkpoint`` for the same scene.
+        Anything else (a folder, a pickle, not a zip, other arrays) is a one-line ConfigError."""
+        want = "expected a checkpoint.npz written by `mastic run` or Simulation.save_checkpoint"
+        if not os.path.isfile(path):
+            raise ConfigError("checkpoint", str(path), ("is a folder" if os.path.isdir(path) else "no such file")
+                              + f"; {want}")
         try:
-            with np.load(path, allow_pickle=False) as z:
+            # never unpickle (a file could run code); our handle, as np.load leaks its own
+            # when the file is not a zip
+            with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:
                 data = {k: z[k] for k in z.files}
-        except (OSError, ValueError) as exc:
-            raise ConfigError("checkpoint", str(path), f"not a readable Mastic checkpoint ({exc})") from None
-        if int(data.get("meta_version", -1)) != CHECKPOINT_VERSION:
+        except OSError as exc:
+            raise ConfigError("checkpoint", str(path), f"cannot be read ({exc.strerror or exc})") from None
+        except Exception:      # a pickle, a bare .npy, a broken zip, an object array inside
+            raise ConfigError("checkpoint", str(path), f"not a Mastic checkpoint; {want}") from None
+        missing = [k for k in CHECKPOINT_KEYS if k not in data]
+        if missing:
+            raise ConfigError("checkpoint", str(path), f"not a Mastic checkpoint (no {missing[0]}); {want}")
+        if int(data["meta_version"]) != CHECKPOINT_VERSION:
             raise ConfigError("checkpoint", str(path), f"checkpoint version must be {CHECKPOINT_VERSION}")
         if str(data["meta_fingerprint"]) != self.fingerprint():
             raise ConfigError("checkpoint", str(path), "was written for a different scene (balls, materials or walls differ)")
@@ -496,7 +512,10 @@ class Simulation:
             caps = dataclasses.replace(caps, pairs=max(caps.pairs, need[0]), wall_entries=max(caps.wall_entries, need[1]),
                                        triangles=max(caps.triangles, int(data["tri_cand"].shape[1])))
             self.engine = self._new_engine(caps)
-        self.engine.restore(data)
+        try:
+            self.engine.restore(data)
+        except KeyError as exc:
+            raise ConfigError("checkpoint", str(path), f"incomplete Mastic checkpoint (no {exc}); {want}") from None
         self._reads.clear()
         self.step_count = int(data["meta_step"])
         self.time = float(data["meta_time"])

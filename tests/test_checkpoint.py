@@ -58,6 +58,47 @@ def test_checkpoint_of_another_scene_is_refused(tmp_path):
         sim.load_checkpoint(str(tmp_path / "junk.npz"))
 
 
+class _Mkdir:
+    """Unpickling this makes a folder: proof that a file was (or was not) unpickled."""
+    def __init__(self, path):
+        self.path = path
+
+    def __reduce__(self):
+        import os
+        return (os.mkdir, (self.path,))
+
+
+def test_files_that_are_not_checkpoints_are_refused_without_unpickling(tmp_path):
+    """A pickle, a bare .npy, a broken zip, an .npz of other arrays, one holding an object
+    array, a folder and a missing file: each a ConfigError naming the file and saying what
+    was expected; nothing is ever unpickled."""
+    import pickle
+    marker = str(tmp_path / "unpickled")
+    files = {"pickle.npz": pickle.dumps(_Mkdir(marker)), "broken.npz": b"PK\x03\x04 not a zip",
+             "text.npz": b"hello"}
+    for name, data in files.items():
+        (tmp_path / name).write_bytes(data)
+    np.save(tmp_path / "bare.npy", np.arange(3))
+    np.savez(tmp_path / "other.npz", x=np.arange(3))
+    np.savez(tmp_path / "object.npz", meta_version=np.array([_Mkdir(marker)], dtype=object))
+    (tmp_path / "folder.npz").mkdir()
+    sim = _sim(_scene())
+    cases = {"pickle.npz": "not a Mastic checkpoint", "broken.npz": "not a Mastic checkpoint",
+             "text.npz": "not a Mastic checkpoint", "bare.npy": "not a Mastic checkpoint",
+             "other.npz": "not a Mastic checkpoint (no meta_version)", "object.npz": "not a Mastic checkpoint",
+             "folder.npz": "is a folder", "missing.npz": "no such file"}
+    for name, what in cases.items():
+        path = str(tmp_path / name)
+        with pytest.raises(ConfigError) as exc:
+            sim.load_checkpoint(path)
+        msg = str(exc.value)
+        assert msg.startswith(f"checkpoint = {path!r}: {what}"), msg
+        assert "expected a checkpoint.npz written by `mastic run`" in msg and "\n" not in msg
+        assert "pickle" not in msg[len(f"checkpoint = {path!r}"):].lower(), msg     # numpy's words
+    assert not (tmp_path / "unpickled").exists()
+    assert sim.step_count == 0
+
+
 @pytest.mark.slow     # serial loops run in the default run (every deterministic test)
 def test_parallel_loops_agree_with_serial_ones():
     """The same settling run with every loop on two threads and on one: the same state up

@@ -19,7 +19,7 @@ SCENE = os.path.join(ROOT, "assets", "scenes", "chung_ooi_1_glass.toml")
 def test_run_writes_run_directory_matching_hertz(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["run", SCENE, "--out", str(out), "--quiet"]) == 0
-    assert sorted(os.listdir(out)) == ["checkpoint.npz", "config.toml", "history.csv", "result.json"]
+    assert sorted(os.listdir(out)) == ["checkpoint.npz", "config.toml", "history.csv", "result.json", "status.json"]
     with open(out / "history.csv") as fh:
         header = next(csv.reader(fh))
     assert header[:2] == ["step", "time"]
