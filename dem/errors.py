@@ -8,12 +8,13 @@ class MasticError(Exception):
 class ConfigError(MasticError):
     """A scene or protocol configuration key has a bad value.
 
-    The message names the key, the value given and what is allowed.
+    The message names the key, the value given and what is allowed; a value of None (TOML
+    has no null, so a key that was not given) reads "is missing".
     """
 
     def __init__(self, key: str, value, allowed: str):
         self.key, self.value, self.allowed = key, value, allowed
-        super().__init__(f"{key} = {value!r}: {allowed}")
+        super().__init__(f"{key} is missing: {allowed}" if value is None else f"{key} = {value!r}: {allowed}")
 
 
 class NumericalError(MasticError):

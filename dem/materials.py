@@ -27,6 +27,13 @@ from .errors import ConfigError
 MODEL_LINEAR = 0
 MODEL_HERTZ = 1
 MODELS = {"linear": MODEL_LINEAR, "hertz": MODEL_HERTZ}
+# the material keys that only one contact model reads
+MODEL_KEYS = {"linear": ("normal_stiffness", "shear_stiffness"), "hertz": ("youngs_modulus", "poisson_ratio")}
+
+
+def foreign_keys(model: str) -> tuple[str, ...]:
+    """Material keys of the other contact models, which ``model`` does not read."""
+    return tuple(k for m, keys in MODEL_KEYS.items() if m != model for k in keys)
 
 
 @dataclass

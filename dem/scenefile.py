@@ -15,7 +15,7 @@ import numpy as np
 
 from .builder import SceneBuilder
 from .errors import ConfigError
-from .materials import Material
+from .materials import Material, foreign_keys
 from .measure import Region, region_from_config
 from .runtime import PRECISIONS
 from .simulation import Settings
@@ -279,6 +279,14 @@ def resolve(raw: dict) -> dict:
             if not isinstance(items, list):
                 raise ConfigError(sec, "…", f"must be an array of tables ([[{sec}]])")
             out[sec] = [_table(schema, t, f"{sec}[{i}]") for i, t in enumerate(items)]
+            if sec == "materials":
+                # keep the resolved config to the keys of each chosen model: a Hertz material
+                # filled with a spring stiffness would show a value nothing reads (keys the
+                # file gives stay: a [[pairs]] model override may read them)
+                for t, given in zip(out[sec], items):
+                    for key in foreign_keys(t["model"]):
+                        if key not in given:
+                            del t[key]
         else:
             out[sec] = _table(schema, raw.get(sec, {}), sec)
     sim = out["simulation"]
@@ -297,13 +305,20 @@ def resolve(raw: dict) -> dict:
 
 def load_toml(path: str) -> dict:
     """Parse a scene file; a syntax error is a ConfigError naming the file and line."""
+    want = "expected a scene file (TOML), e.g. scene.toml"
+    if os.path.isdir(path):
+        raise ConfigError("scene", path, f"is a folder; {want}")
     if not os.path.isfile(path):
-        raise ConfigError("scene", path, "file not found")
+        raise ConfigError("scene", path, f"file not found; {want}")
     try:
         with open(path, "rb") as fh:
             return tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError("scene", path, f"not valid TOML ({exc})") from None
+    except UnicodeDecodeError:
+        raise ConfigError("scene", path, f"is not text (not UTF-8); {want}") from None
+    except OSError as exc:
+        raise ConfigError("scene", path, f"cannot be read ({exc.strerror or exc})") from None
 
 
 @dataclass
@@ -451,9 +466,15 @@ def reference() -> str:
     for sec, (schema, is_array) in SECTIONS.items():
         lines.append(f"[[{sec}]]" if is_array else f"[{sec}]")
         for key, k in schema.items():
-            d = "required" if k.default is REQUIRED else ("none" if k.default is None else repr(k.default))
             ch = (" one of " + "/".join(k.choices)) if k.choices else ""
-            lines.append(f"  {key:<18} [{k.unit}] {k.doc}{ch} (default: {d})")
+            if k.default is REQUIRED:
+                tail = " (required)"
+            elif k.default is None:
+                # a key without a fixed default may say in its doc what it falls back to
+                tail = "" if "default" in k.doc else " (default: none)"
+            else:
+                tail = f" (default: {k.default!r})"
+            lines.append(f"  {key:<18} [{k.unit}] {k.doc}{ch}{tail}")
         lines.append("")
     from . import history
     lines.append("Recorders ([history] record):")

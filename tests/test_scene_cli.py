@@ -35,7 +35,13 @@ def test_run_writes_run_directory_matching_hertz(tmp_path, capsys):
     delta = (15 * m * 20 ** 2 / (16 * es * math.sqrt(0.005))) ** 0.4
     assert hist["contactsmax_normal_force"].max() == pytest.approx(4 / 3 * es * math.sqrt(0.005) * delta ** 1.5, rel=0.01)
     assert res["final"]["ball:0:velocity:x"] == pytest.approx(-10.0, rel=1e-3)
-    # config.toml is the resolved scene: it runs again to the same result
+    # config.toml is the resolved scene, with the keys of each material's model only
+    import tomllib
+    resolved = tomllib.loads((out / "config.toml").read_text())
+    assert {m["model"] for m in resolved["materials"]} == {"hertz"}
+    for m in resolved["materials"]:
+        assert "youngs_modulus" in m and "normal_stiffness" not in m and "shear_stiffness" not in m
+    # ... and it runs again to the same result
     out2 = tmp_path / "again"
     assert main(["run", str(out / "config.toml"), "--out", str(out2), "--quiet"]) == 0
     res2 = json.loads((out2 / "result.json").read_text())
@@ -162,3 +168,50 @@ def test_ball_clouds_avoid_balls_already_placed():
     assert m.n_balls == 401
     gap = pdist(m.position) - (m.radius[:, None] + m.radius[None, :])[np.triu_indices(401, 1)]
     assert gap.min() >= 0.0
+
+
+def test_resolved_materials_hold_only_their_models_keys():
+    """Defaults of the other contact model are left out; keys the file gives stay (a
+    [[pairs]] model override may read them)."""
+    cfg = scenefile.resolve({"simulation": {"steps": 1},
+                             "materials": [{"name": "h"}, {"name": "l", "model": "linear"},
+                                           {"name": "g", "normal_stiffness": 5.0e6}]})
+    h, lin, g = cfg["materials"]
+    assert h["youngs_modulus"] == 7.0e10 and "normal_stiffness" not in h and "shear_stiffness" not in h
+    assert lin["normal_stiffness"] == 1.0e6 and "youngs_modulus" not in lin and "poisson_ratio" not in lin
+    assert g["normal_stiffness"] == 5.0e6 and "shear_stiffness" not in g
+
+
+@pytest.mark.parametrize("raw, line", [
+    ({"simulation": {"steps": 1}, "materials": [{}]},
+     "materials[0].name is missing: is required (material name, referenced by balls, walls and pairs)"),
+    ({"simulation": {}, "materials": [{"name": "m"}]},
+     "simulation.duration is missing: give exactly one of duration (s) or steps"),
+])
+def test_missing_keys_say_missing(raw, line):
+    with pytest.raises(scenefile.ConfigError) as exc:
+        scenefile.resolve(raw)
+    assert str(exc.value) == line
+
+
+def test_a_folder_or_binary_file_as_scene_is_one_line(tmp_path, capsys):
+    (tmp_path / "scene.toml").write_bytes(b"\xff\xfe\x00binary")
+    cases = {str(tmp_path): "is a folder; expected a scene file (TOML)",
+             str(tmp_path / "scene.toml"): "is not text (not UTF-8); expected a scene file (TOML)",
+             str(tmp_path / "none.toml"): "file not found; expected a scene file (TOML)"}
+    for path, what in cases.items():
+        assert main(["run", path, "--out", str(tmp_path / "run"), "--quiet"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == [f"mastic: error: scene = {path!r}: {what}, e.g. scene.toml"], err
+    assert sorted(os.listdir(tmp_path)) == ["scene.toml"]
+
+
+def test_help_gives_each_default_once(capsys):
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    lines = capsys.readouterr().out.splitlines()
+    assert "  skin               [m] Verlet-list skin (default 0.2 × mean ball radius)" in lines
+    assert "  name               [-] material name, referenced by balls, walls and pairs (required)" in lines
+    for line in lines:
+        assert not ("(default: none)" in line and line.count("default") > 1), line
+        assert "(default: required)" not in line, line
