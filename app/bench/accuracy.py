@@ -14,6 +14,8 @@ import time
 
 from dem import Material, SceneBuilder, Settings, Simulation
 
+from .progress import bench_progress
+
 SAFETIES = (0.05, 0.1, 0.2, 0.3, 0.5)
 LIMIT = 0.005            # Hertz peak force
 LIMIT_RESTITUTION = 0.01
@@ -69,18 +71,25 @@ def _test3(safety, precision):
 def accuracy(safeties=SAFETIES, precisions=("f64", "f32", "mixed"), packing: bool = True) -> dict:
     """Rows per precision and safety factor: Chung & Ooi tests 1 and 3 and (``packing``) the
     settled polydisperse packing of ``packing_accuracy``."""
-    rows = []
-    for precision in precisions:
-        for s in safeties:
-            e1, w1, n1 = _test1(s, precision)
-            e3, w3, n3 = _test3(s, precision)
-            rows.append({"precision": precision, "safety": s, "test1_peak_force_error": e1, "test1_wall_time": w1,
-                         "test1_steps": n1, "test3_restitution_error": e3, "test3_wall_time": w3,
-                         "test3_steps": n3})
+    # each run is short (tens of steps) and costs mostly its engine's start-up, about the same for all
+    costs = [1.0] * (2 * len(precisions) * len(safeties))
     if packing:
-        from .packing_accuracy import packing_accuracy
-        for row, extra in zip(rows, packing_accuracy(safeties, precisions)):
-            row.update(extra)
+        from .packing_accuracy import packing_accuracy, packing_costs
+        costs += packing_costs(safeties, precisions)
+    rows = []
+    with bench_progress("bench accuracy", costs) as bar:
+        for precision in precisions:
+            for s in safeties:
+                with bar.run(f"Chung & Ooi test 1, {precision}, safety {s:g}"):
+                    e1, w1, n1 = _test1(s, precision)
+                with bar.run(f"Chung & Ooi test 3, {precision}, safety {s:g}"):
+                    e3, w3, n3 = _test3(s, precision)
+                rows.append({"precision": precision, "safety": s, "test1_peak_force_error": e1,
+                             "test1_wall_time": w1, "test1_steps": n1, "test3_restitution_error": e3,
+                             "test3_wall_time": w3, "test3_steps": n3})
+        if packing:
+            for row, extra in zip(rows, packing_accuracy(safeties, precisions, progress=bar)):
+                row.update(extra)
     best = None
     for r in sorted((r for r in rows if r["precision"] == "f64"), key=lambda r: r["safety"]):
         if r["test1_peak_force_error"] < LIMIT and r["test3_restitution_error"] < LIMIT_RESTITUTION:

@@ -18,6 +18,7 @@ import tempfile
 import numpy as np
 
 from .lattice import lattice_model
+from .progress import bench_progress
 
 DT = 1.0e-6
 
@@ -39,11 +40,14 @@ def agreement(arch: str = "cuda", precision: str = "f64", n: int = 8000, steps: 
     """Largest position difference over the radius and velocity difference over the largest
     speed between the CPU run and the ``arch`` run of the same scene."""
     results = {}
-    with tempfile.TemporaryDirectory() as d:
+    # the workers' own output is captured (kept off this command's stdout and bar); one
+    # bar over both, each costing about its start-up and steps
+    with tempfile.TemporaryDirectory() as d, bench_progress("bench agreement", [1.0, 1.0]) as bar:
         for name, a in (("reference", "cpu"), ("other", arch)):
             path = os.path.join(d, f"{name}.npz")
             cmd = [sys.executable, "-m", "app.bench.agreement", "--worker", a, precision, str(n), str(steps), path]
-            p = subprocess.run(cmd, capture_output=True, text=True, timeout=3600)
+            with bar.run(f"{name} run on {a}, {n} balls, {steps} steps"):
+                p = subprocess.run(cmd, capture_output=True, text=True, timeout=3600)
             if p.returncode != 0:
                 tail = (p.stdout + p.stderr).strip().splitlines()[-3:]
                 return {"benchmark": "agreement", "error": f"{a} run failed: {' | '.join(tail)}"}

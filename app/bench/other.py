@@ -29,15 +29,20 @@ def compile_times(turns: int = 1) -> dict:
     import statistics
     import tempfile
     root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    from .progress import bench_progress
     runs: dict = {}
-    with tempfile.TemporaryDirectory() as tmp:
+    # a cold start-up costs about three warm ones (7 s against 2.4 s with the memo); each
+    # run's own output is captured, off this command's stdout and bar
+    costs = [3.0, 1.0] * (2 * int(turns))
+    with tempfile.TemporaryDirectory() as tmp, bench_progress("bench compile", costs) as bar:
         for turn in range(int(turns)):
             for memo in ("1", "0"):
                 cache = os.path.join(tmp, f"{memo}-{turn}")
                 env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=cache, MASTIC_FRONTEND_CACHE=memo)
                 for label in ("cold", "warm"):
-                    p = subprocess.run([sys.executable, "-c", _COMPILE_SNIPPET], capture_output=True, text=True,
-                                       env=env, cwd=root)
+                    with bar.run(f"turn {turn + 1}/{turns}, {label} cache, memo {'on' if memo == '1' else 'off'}"):
+                        p = subprocess.run([sys.executable, "-c", _COMPILE_SNIPPET], capture_output=True,
+                                           text=True, env=env, cwd=root)
                     line = [l for l in p.stdout.splitlines() if l.startswith("{")]
                     if not line:
                         last = (p.stderr.strip().splitlines() or ["no output"])[-1]

@@ -14,6 +14,8 @@ import numpy as np
 
 from dem import Material, SceneBuilder, Settings, Simulation
 
+from .progress import QUIET
+
 REFERENCE_SAFETY = 0.01
 EVENT = 3.0e-3            # s of loading, about five contact periods
 
@@ -54,14 +56,24 @@ def _event(radius, position, safety, precision):
     return sim.engine.ball_arrays()["position"], sim.contact_figures()["max_normal_force"], wall, sim.step_count
 
 
-def packing_accuracy(safeties, precisions, n: int = 300) -> list[dict]:
-    """Rows of position error (RMS / mean radius) and peak contact force error per run."""
-    radius, pos = settled_bed(n)
-    ref_pos, ref_force, _, _ = _event(radius, pos, REFERENCE_SAFETY, "f64")
+def packing_costs(safeties, precisions) -> list[float]:
+    """Relative costs of ``packing_accuracy``'s runs, in order, for a progress bar (each
+    event costs about its engine's start-up; settling two, the reference one and a half)."""
+    return [2.0, 1.5] + [1.0] * (len(safeties) * len(precisions))
+
+
+def packing_accuracy(safeties, precisions, n: int = 300, progress=QUIET) -> list[dict]:
+    """Rows of position error (RMS / mean radius) and peak contact force error per run;
+    ``progress.run(label)`` frames each run (see ``packing_costs``)."""
+    with progress.run(f"packing: settle {n} balls"):
+        radius, pos = settled_bed(n)
+    with progress.run(f"packing: reference at safety {REFERENCE_SAFETY:g}"):
+        ref_pos, ref_force, _, _ = _event(radius, pos, REFERENCE_SAFETY, "f64")
     rows = []
     for precision in precisions:
         for s in safeties:
-            p, f, wall, steps = _event(radius, pos, s, precision)
+            with progress.run(f"packing, {precision}, safety {s:g}"):
+                p, f, wall, steps = _event(radius, pos, s, precision)
             err = float(np.sqrt(np.mean(np.sum((p - ref_pos) ** 2, axis=1))) / radius.mean())
             rows.append({"precision": precision, "safety": s, "packing_position_error": err,
                          "packing_force_error": abs(f / ref_force - 1.0), "packing_wall_time": wall,

@@ -21,6 +21,7 @@ import time
 
 import numpy as np
 
+from .progress import bench_progress
 from .throughput import field_bytes, machine
 
 R_MIN = 0.25e-3        # m
@@ -84,16 +85,27 @@ def run_bed(model, steps: int, dt: float | str, grid_levels: int | None = None) 
 
 def polydisperse(n: int = 100_000, steps: int = 200, grid_levels: int | None = None, seed: int = 0) -> dict:
     """Benchmark result: the polydisperse and the monodisperse run and their cost ratio."""
-    t = time.perf_counter()
-    poly = bed_model(n, True, seed)
-    gen = time.perf_counter() - t
-    mono = bed_model(n, False, seed)
-    # the monodisperse bed runs first (its engine is the smaller one, so the peak RSS after
-    # it is its own); the step is the polydisperse bed's, for both
-    from dem import Settings
-    from dem.timestep import critical_step
-    dt = Settings().safety * critical_step(poly, Settings().gravity)   # no contacts yet: as dt = "auto"
-    runs = {"monodisperse": run_bed(mono, steps, dt), "polydisperse": run_bed(poly, steps, dt, grid_levels)}
+    # relative costs (about particle-steps): scattering a bed; a run's compile (~1e7) and
+    # steps, the polydisperse bed's about twice the monodisperse one's per particle-step
+    run = float(n * (steps + 10))
+    costs = [30.0 * n, 30.0 * n, 1e7 + run, 1e7 + 2 * run]
+    with bench_progress("bench polydisperse", costs) as bar:
+        with bar.run(f"polydisperse bed of {n}: generate"):
+            t = time.perf_counter()
+            poly = bed_model(n, True, seed)
+            gen = time.perf_counter() - t
+        with bar.run(f"monodisperse bed of {n}: generate"):
+            mono = bed_model(n, False, seed)
+        # the monodisperse bed runs first (its engine is the smaller one, so the peak RSS after
+        # it is its own); the step is the polydisperse bed's, for both
+        from dem import Settings
+        from dem.timestep import critical_step
+        dt = Settings().safety * critical_step(poly, Settings().gravity)   # no contacts yet: as dt = "auto"
+        runs = {}
+        with bar.run(f"monodisperse bed: compile and {steps} steps"):
+            runs["monodisperse"] = run_bed(mono, steps, dt)
+        with bar.run(f"polydisperse bed: compile and {steps} steps"):
+            runs["polydisperse"] = run_bed(poly, steps, dt, grid_levels)
     runs["polydisperse"]["generate_time"] = gen
     ratio = runs["monodisperse"]["particle_steps_per_second"] / runs["polydisperse"]["particle_steps_per_second"]
     return {"benchmark": "polydisperse", "machine": machine(), "n": n, "steps": steps,

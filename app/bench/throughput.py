@@ -18,6 +18,7 @@ from typing import Callable
 import numpy as np
 
 from .lattice import DIAMETER, SPACING, lattice_model, lattice_side
+from .progress import QUIET, bench_progress
 
 DT = 1.0e-6
 
@@ -35,27 +36,31 @@ def field_bytes(engine) -> int:
 
 
 def run_mastic(n: int, steps: int, precision: str = "f64", arch: str = "cpu", repeat: int = 1,
-               between: Callable[[int], None] | None = None, phases: bool = False) -> dict:
+               between: Callable[[int], None] | None = None, phases: bool = False, progress=QUIET) -> dict:
     """Throughput of the engine on the lattice of about ``n`` balls: ``repeat`` timed runs of
     ``steps`` steps on one warmed-up simulation; ``between(k)`` is called after run k (the
     peer's turn), so both codes meet the machine in the same state. The figure is the
-    median of the runs (each run's rate is kept in ``repeats``)."""
+    median of the runs (each run's rate is kept in ``repeats``). ``progress.run(label)``
+    frames each run (see ``run_costs``)."""
     from dem import Settings, Simulation
-    model = lattice_model(n)
-    sim = Simulation(model, Settings(dt=DT, precision=precision, arch=arch, check_every=10 ** 9))
-    sim.run(steps=10)                      # compile and warm up
+    with progress.run(f"{n} balls: build and compile"):
+        model = lattice_model(n)
+        sim = Simulation(model, Settings(dt=DT, precision=precision, arch=arch, check_every=10 ** 9))
+        sim.run(steps=10)                      # compile and warm up
     e = sim.engine
     nb = model.n_balls
     rebuilds0 = e.rebuilds
     rates, walls = [], []
     for k in range(max(1, int(repeat))):
-        t0 = time.perf_counter()
-        sim.run(steps=steps)
-        wall = time.perf_counter() - t0
+        with progress.run(f"{n} balls: timed run {k + 1}/{repeat}"):
+            t0 = time.perf_counter()
+            sim.run(steps=steps)
+            wall = time.perf_counter() - t0
         walls.append(wall)
         rates.append(nb * steps / wall)
         if between is not None:
-            between(k)
+            with progress.run(f"{n} balls: LIGGGHTS run {k + 1}/{repeat}"):
+                between(k)
     out = {"n": nb, "steps": steps, "wall_time": float(np.median(walls)),
            "particle_steps_per_second": float(np.median(rates)), "repeats": rates,
            "rebuilds": (sim.engine.rebuilds - rebuilds0) / len(rates), "pairs": int(sim.engine.n_pairs[None]),
@@ -64,8 +69,21 @@ def run_mastic(n: int, steps: int, precision: str = "f64", arch: str = "cpu", re
            "precision": precision, "backend": sim.backend}
     if phases:
         from .phases import phase_times
-        out["phases_ms"] = phase_times(sim.engine, DT)
+        with progress.run(f"{n} balls: phases"):
+            out["phases_ms"] = phase_times(sim.engine, DT)
     return out
+
+
+def run_costs(n: int, steps: int, repeat: int, peer: bool, phases: bool) -> list[float]:
+    """Relative costs (about particle-steps) of ``run_mastic``'s runs, in order: the start-up
+    costs about a compile (~1e7 particle-steps' time on 2 cores) plus building the lattice;
+    the phases about 200 steps and their compiles."""
+    costs = [1e7 + 30.0 * n]
+    for _ in range(max(1, int(repeat))):
+        costs += [float(n * steps)] * (2 if peer else 1)
+    if phases:
+        costs.append(1e7 + 200.0 * n)
+    return costs
 
 
 def liggghts_input(n: int, steps: int) -> str:
@@ -140,25 +158,27 @@ def throughput(sizes, steps: int, peer: str | None = None, precision: str = "f64
     out = {"benchmark": "throughput", "dt": DT, "machine": machine(), "runs": [], "repeat": int(repeat)}
     if peer == "liggghts":
         out["peer"] = {"name": "liggghts", "runs": []}
-    for n in sizes:
-        turns = []
+    costs = [c for n in sizes for c in run_costs(n, steps, repeat, peer == "liggghts", phases)]
+    with bench_progress("bench throughput", costs) as bar:
+        for n in sizes:
+            turns = []
 
-        def peer_turn(k, n=n):
-            turns.append(run_liggghts(n, steps, cores))
-        r = run_mastic(n, steps, precision, arch, repeat=repeat, between=peer_turn if peer == "liggghts" else None,
-                       phases=phases)
-        out["runs"].append(r)
-        if peer == "liggghts":
-            good = [(m, lg) for m, lg in zip(r["repeats"], turns) if "particle_steps_per_second" in lg]
-            if not good:
-                out["peer"]["runs"].append(turns[-1] if turns else {"error": "no run"})
-                continue
-            lg = dict(good[-1][1])
-            peer_rates = [t["particle_steps_per_second"] for _, t in good]
-            lg["particle_steps_per_second"] = float(np.median(peer_rates))
-            lg["repeats"] = peer_rates
-            lg["mastic_over_peer"] = float(np.median([m / p for (m, _), p in zip(good, peer_rates)]))
-            out["peer"]["runs"].append(lg)
+            def peer_turn(k, n=n):
+                turns.append(run_liggghts(n, steps, cores))
+            r = run_mastic(n, steps, precision, arch, repeat=repeat,
+                           between=peer_turn if peer == "liggghts" else None, phases=phases, progress=bar)
+            out["runs"].append(r)
+            if peer == "liggghts":
+                good = [(m, lg) for m, lg in zip(r["repeats"], turns) if "particle_steps_per_second" in lg]
+                if not good:
+                    out["peer"]["runs"].append(turns[-1] if turns else {"error": "no run"})
+                    continue
+                lg = dict(good[-1][1])
+                peer_rates = [t["particle_steps_per_second"] for _, t in good]
+                lg["particle_steps_per_second"] = float(np.median(peer_rates))
+                lg["repeats"] = peer_rates
+                lg["mastic_over_peer"] = float(np.median([m / p for (m, _), p in zip(good, peer_rates)]))
+                out["peer"]["runs"].append(lg)
     return out
 
 
