@@ -6,6 +6,8 @@ fields. Taichi is not thread-safe: call it from one thread only.
 """
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import warnings
 from dataclasses import dataclass
@@ -82,7 +84,9 @@ def ensure(cfg: RuntimeConfig) -> str:
     arch = ti.cpu
     if cfg.arch == "cuda":
         arch = [ti.cuda]
-    with warnings.catch_warnings():
+    # ti.init prints "[Taichi] Starting on arch=..." to stdout, which belongs to the output
+    # asked for (JSON); the backend is reported by Simulation.backend and result.json instead
+    with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
         warnings.simplefilter("ignore", DeprecationWarning)
         ti.init(arch=arch, **kwargs)
     chosen = ti.cfg.arch
