@@ -2,11 +2,14 @@
 import glob
 import math
 import os
+import re
 
 import numpy as np
 import pytest
 
 from dem import Simulation, scenefile
+from protocols.verification import burgers as bg
+from protocols.verification import chung_ooi
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCENES = sorted(glob.glob(os.path.join(ROOT, "assets", "scenes", "*.toml")))
@@ -39,12 +42,50 @@ def test_clump_pour_scene_places_forty_clumps_of_two_templates():
     assert np.all(np.hypot(cs.position[:, 0], cs.position[:, 1]) < 0.03)
 
 
-def test_burgers_creep_scene_follows_the_burgers_creep_law():
-    """The mastic gap closes as F [1/Km + t/Cm + (1 − exp(−Kk t/Ck))/Kk] (within 2 % at
-    five retardation times; measured 0.6 %)."""
-    scene, sim = _load(os.path.join(ROOT, "assets", "scenes", "burgers_creep.toml"), duration=0.1)
-    gap0 = sim.ball_vector(1, "position")[2] - sim.ball_vector(0, "position")[2]
+def _scene_path(name):
+    return os.path.join(ROOT, "assets", "scenes", name)
+
+
+def _comment(path):
+    with open(path, encoding="utf-8") as fh:
+        return " ".join(line.lstrip("# ").strip() for line in fh if line.startswith("#"))
+
+
+def test_chung_ooi_scene_matches_the_hertz_figures_of_its_comment():
+    """The comment's peak force, overlap and duration are Hertz theory's (to the digits
+    printed) and the run reproduces them: peak force and overlap within 0.5 %, contact
+    duration within 1 % (sampled every step; measured 0.02 %, 0.01 % and 0.4 %)."""
+    path = _scene_path("chung_ooi_1_glass.toml")
+    said = re.search(r"peak force ([\d.]+) kN, peak overlap ([\d.]+) mm, contact duration ([\d.]+) µs",
+                     _comment(path))
+    theory = chung_ooi.theory_test1("glass")
+    assert float(said[1]) == pytest.approx(theory["peak_force"] / 1e3, abs=0.005)
+    assert float(said[2]) == pytest.approx(theory["peak_overlap"] * 1e3, abs=0.0005)
+    assert float(said[3]) == pytest.approx(theory["duration"] * 1e6, abs=0.05)
+    scene, sim = _load(path, duration=6.0e-5)
     sim.run(duration=scene.duration)
-    u = gap0 - (sim.ball_vector(1, "position")[2] - sim.ball_vector(0, "position")[2])
-    t, F, Km, Cm, Kk, Ck = sim.time, 1.0, 1.0e6, 2.0e5, 5.0e5, 1.0e4
-    assert u == pytest.approx(F * (1 / Km + t / Cm + (1 - math.exp(-Kk * t / Ck)) / Kk), rel=0.02)
+    h = sim.history
+    got = chung_ooi.contact_metrics(h.column("time"), h.column("contacts:max_overlap"),
+                                    h.column("contacts:max_normal_force"))
+    assert got["peak_force"] == pytest.approx(theory["peak_force"], rel=0.005)
+    assert got["peak_overlap"] == pytest.approx(theory["peak_overlap"], rel=0.005)
+    assert got["duration"] == pytest.approx(theory["duration"], rel=0.01)
+
+
+def test_burgers_creep_scene_follows_the_burgers_creep_law():
+    """The mastic gap closes as F [1/Km + t/Cm + (1 − exp(−Kk t/Ck))/Kk] within 2 % at every
+    recorded time from 1 ms (0.05 retardation times) to 0.1 s, and the floor carries the
+    1 N within 2 % (measured 1.1 % and 0.7 %, both at 1 ms, and under 0.1 % from 20 ms);
+    undamped, the balls rang and the gap was off by 30 % at 10 ms."""
+    scene, sim = _load(_scene_path("burgers_creep.toml"), duration=0.1)
+    sim.run(duration=scene.duration)
+    h = sim.history
+    t = h.column("time")
+    gap = h.column("ball:1:position:z") - h.column("ball:0:position:z")
+    u = gap[0] - gap                                # the first row is the state at t = 0
+    assert t[0] == 0.0
+    ref = bg.creep(t, 1.0, 1.0e6, 2.0e5, 5.0e5, 1.0e4)
+    late = t >= 1.0e-3
+    assert np.max(np.abs(u[late] / ref[late] - 1)) < 0.02
+    assert np.max(np.abs(-h.column("wall:floor:force:z")[late] - 1.0)) < 0.02
+    assert t[-1] == pytest.approx(0.1, rel=0.01)
