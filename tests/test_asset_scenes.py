@@ -35,11 +35,39 @@ def test_every_example_scene_runs(path):
     assert np.all(np.isfinite(b["position"])) and sim.step_count == 300
 
 
-def test_clump_pour_scene_places_forty_clumps_of_two_templates():
-    scene, _ = _load(os.path.join(ROOT, "assets", "scenes", "clump_pour.toml"), steps=1)
+CLUMP_POUR = os.path.join(ROOT, "assets", "scenes", "clump_pour.toml")
+
+
+def test_clump_pour_scene_places_its_clumps_of_two_templates_in_the_mould():
+    scene, _ = _load(CLUMP_POUR, steps=1)
     cs = scene.model.clumps
-    assert cs.count == 40 and set(cs.template) == {0, 1}
+    assert cs.count == 24 and set(cs.template) == {0, 1}
     assert np.all(np.hypot(cs.position[:, 0], cs.position[:, 1]) < 0.03)
+
+
+@pytest.mark.slow     # the whole pour (~15 000 steps); the default run keeps its 300 steps above
+def test_clump_pour_scene_settles_into_a_bed_inside_the_mould():
+    """What the comment says, at its 0.1 s: every clump sphere inside the mould (R 35 mm)
+    and on the floor (overlaps under 5 % of the smallest radius), the bed inside the 20 mm
+    "bed" region, the kinetic energy under 1 % of its peak, the floor carrying 75–105 % of
+    the clumps' weight (mould friction carries the rest), and the energy books closed
+    within 10 % of the energy put in (measured: spheres 1.75 mm clear of the mould, floor
+    overlap 0.2 % of a radius, bed top 15.4 mm, kinetic energy 0.3 % of its peak, floor
+    85 % of the weight, books 3.5 %; 15 357 steps)."""
+    scene, sim = _load(CLUMP_POUR, duration=scenefile.load_toml(CLUMP_POUR)["simulation"]["duration"])
+    sim.run(duration=scene.duration)
+    b = sim.engine.ball_arrays()
+    p, r = b["position"], b["radius"]
+    slack = 0.05 * r.min()
+    assert np.max(np.hypot(p[:, 0], p[:, 1]) + r) < 0.035 + slack
+    assert np.min(p[:, 2] - r) > -slack and np.max(p[:, 2] + r) < 0.02
+    ke = sim.history.column("energy:kinetic")
+    assert ke[-1] < 0.01 * ke.max()
+    weight = float(scene.model.clumps.mass.sum()) * 9.81
+    assert 0.75 * weight < -sim.history.column("wall:floor:force:z")[-1] < 1.05 * weight
+    en = sim.energies()
+    put_in = en["body"] + 0.5 * float(scene.model.clumps.mass.sum()) * 1.0 ** 2
+    assert abs(en["total"]) < 0.1 * put_in
 
 
 def _scene_path(name):
@@ -53,8 +81,8 @@ def _comment(path):
 
 def test_chung_ooi_scene_matches_the_hertz_figures_of_its_comment():
     """The comment's peak force, overlap and duration are Hertz theory's (to the digits
-    printed) and the run reproduces them: peak force and overlap within 0.5 %, contact
-    duration within 1 % (sampled every step; measured 0.02 %, 0.01 % and 0.4 %)."""
+    printed) and the run reproduces them within 0.1 % (at 0.05 of the critical step, sampled
+    every step; measured 5e-6, 3e-6 and 2.5e-5)."""
     path = _scene_path("chung_ooi_1_glass.toml")
     said = re.search(r"peak force ([\d.]+) kN, peak overlap ([\d.]+) mm, contact duration ([\d.]+) µs",
                      _comment(path))
@@ -67,9 +95,8 @@ def test_chung_ooi_scene_matches_the_hertz_figures_of_its_comment():
     h = sim.history
     got = chung_ooi.contact_metrics(h.column("time"), h.column("contacts:max_overlap"),
                                     h.column("contacts:max_normal_force"))
-    assert got["peak_force"] == pytest.approx(theory["peak_force"], rel=0.005)
-    assert got["peak_overlap"] == pytest.approx(theory["peak_overlap"], rel=0.005)
-    assert got["duration"] == pytest.approx(theory["duration"], rel=0.01)
+    for key in ("peak_force", "peak_overlap", "duration"):
+        assert got[key] == pytest.approx(theory[key], rel=0.001), key
 
 
 def test_burgers_creep_scene_follows_the_burgers_creep_law():
