@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from app.viewer import DemoProtocol, NullViewer, RunSession, SceneFileProtocol, sources
+from app.viewer.session import Pacer
 from dem.errors import ConfigError
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -17,11 +18,11 @@ SCENE = os.path.join(ROOT, "assets", "scenes", "chung_ooi_1_glass.toml")
 NICE = 0
 
 
-def demo_session(rate=10.0, autostart=True, **params):
+def demo_session(rate=10.0, autostart=True, clock=None, **params):
     """A session (demo, 300 balls, long enough never to finish) with a null viewer."""
     v = NullViewer(nice=NICE)
     p = DemoProtocol(**({"balls": 300, "duration": 50.0} | params))
-    return RunSession(p, v, rate=rate, autostart=autostart, sources=sources()), v
+    return RunSession(p, v, rate=rate, autostart=autostart, sources=sources(), clock=clock), v
 
 
 def drive(s, v, script):
@@ -33,52 +34,57 @@ def drive(s, v, script):
     assert not v.errors
 
 
-def _wait_streaming(s, v, timeout=180.0):
-    """Wait until every kernel a running demo uses has been compiled and run: past the first
-    health check (every 200 steps) and history rows (every 100), then a few snapshots more.
-    On a cold kernel cache with every core busy the first compiles take tens of seconds, and a
-    rate measured across them says nothing about streaming."""
-    end = time.perf_counter() + timeout
-    while time.perf_counter() < end and s.step < 450:
-        time.sleep(0.05)
-    assert s.step >= 450, f"the demo reached only step {s.step} in {timeout} s"
-    n = len(v.received)
-    while time.perf_counter() < end and len(v.received) < n + 5:
-        time.sleep(0.05)
+def wait_until(condition, timeout=180.0, what="the condition"):
+    """Poll ``condition()`` until it holds; the timeout only bounds a hang (a cold kernel
+    cache on a busy machine takes tens of seconds to compile the demo)."""
+    end = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < end, f"{what} did not happen in {timeout} s"
+        time.sleep(0.02)
 
 
-def _rate_between(v, t0, t1):
-    times = [t for t, _ in v.received if t0 <= t <= t1]
-    return len(times) / (t1 - t0)
+def test_the_pacer_keeps_a_grid_and_restarts_it_after_a_stall():
+    p = Pacer()
+    assert p.due(0.0)
+    p.published(0.0, rate=10.0)
+    assert not p.due(0.0999) and p.due(0.1)
+    p.published(0.13, rate=10.0)           # published late: the next stays on the 0.1 s grid
+    assert p.next == pytest.approx(0.2, abs=1e-12)
+    p.published(0.75, rate=10.0)           # a stall of several periods: no burst to catch up
+    assert p.next == pytest.approx(0.85, abs=1e-12) and not p.due(0.84)
+    p.published(0.85, rate=2.0)            # a new rate applies from the next period
+    assert p.next == pytest.approx(1.35, abs=1e-12)
 
 
-def test_snapshots_arrive_at_the_configured_rate():
-    s, v = demo_session(rate=20.0)
+def test_snapshots_follow_the_clock_at_the_configured_rate():
+    """With a clock that reads 1/256 s per simulated step (binary fractions: the schedule's
+    sums are exact), an 8 Hz session publishes a snapshot every 32 steps exactly; set to
+    2 Hz while running, every 128 from the next one on. The clock is the session's, so this
+    holds however fast the machine runs."""
+    box = {}
+    s, v = demo_session(rate=8.0, clock=lambda: box["s"].sim.step_count / 256.0)
+    box["s"] = s
 
     def script(s):
         assert s.wait_state("running", 120)
-        _wait_streaming(s, v)                           # past the kernel compilations
-        t0 = time.perf_counter()
-        time.sleep(2.5)
-        t1 = time.perf_counter()
-        assert _rate_between(v, t0, t1) == pytest.approx(20.0, rel=0.2)
-        s.rate = 5.0                                    # the rate can change while running
-        time.sleep(0.5)
-        t0 = time.perf_counter()
-        time.sleep(3.0)
-        t1 = time.perf_counter()
-        assert _rate_between(v, t0, t1) == pytest.approx(5.0, rel=0.25)
+        wait_until(lambda: len(v.received) >= 12, what="12 snapshots at 8 Hz")
+        s.rate = 2.0                                    # the rate can change while running
+        n = len(v.received)
+        wait_until(lambda: len(v.received) >= n + 4, what="4 snapshots at 2 Hz")
+        s.pause().result(60)
         steps = [k for _, k in v.received]
-        assert steps == sorted(steps) and steps[-1] > steps[0]
+        assert steps[-1] == s.step                      # the paused state's own snapshot
+        gaps = np.diff(steps[:-1]).tolist()             # the ones published while running
+        k = gaps.index(128) if 128 in gaps else len(gaps)      # the first gap at 2 Hz
+        assert k >= 11 and gaps[:k] == [32] * k, gaps
+        assert len(gaps) - k >= 3 and gaps[k:] == [128] * (len(gaps) - k), gaps
         # paused, no snapshot follows, so the mailbox empties even on a loaded machine
-        s.pause().result(30)
-        assert v.wait_drawn(timeout=10)
-        assert v.frames_drawn >= 10
+        assert v.wait_drawn(timeout=60)
         assert v.frame is not None and len(v.frame.balls) == 300
         # history rows stream with the snapshots, none lost or repeated
         rows = v.history.array()
         assert v.history.columns[:2] == ["step", "time"]
-        assert np.all(np.diff(rows[:, 0]) == 100)       # the demo records every 100 steps
+        assert len(rows) >= 5 and np.all(np.diff(rows[:, 0]) == 100)   # the demo records every 100 steps
     drive(s, v, script)
 
 
@@ -100,9 +106,8 @@ def test_pause_stops_the_step_counter_and_resume_restarts_it():
         assert s.state == "paused" and s.step == paused_at + 37
         assert v.received[-1][1] == paused_at + 37
         s.resume().result(10)
-        deadline = time.perf_counter() + 60            # the first history row and health check
-        while s.step <= paused_at + 37 and time.perf_counter() < deadline:   # may compile first
-            time.sleep(0.05)
+        # the first history row and health check may compile first
+        wait_until(lambda: s.step > paused_at + 37, timeout=60, what="a step after the resume")
         assert s.state == "running" and s.step > paused_at + 37
         s.stop().result(10)
         assert s.state == "stopped"

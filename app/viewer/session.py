@@ -28,6 +28,25 @@ from .snapshot import Capturer, scene_info
 STATES = ("idle", "ready", "running", "paused", "finished", "stopped", "error", "closed")
 
 
+class Pacer:
+    """When the next snapshot is due: one every 1/rate seconds of a clock, on a fixed grid
+    while the simulation keeps up; after a stall (a compile, a slow chunk) the grid restarts
+    from then, so no burst of snapshots follows to catch up."""
+
+    def __init__(self):
+        self.next = 0.0            # clock time (s) from which the next snapshot is due
+
+    def due(self, now: float) -> bool:
+        """Is a snapshot due at clock time ``now`` (s)?"""
+        return now >= self.next
+
+    def published(self, now: float, rate: float) -> None:
+        """A snapshot went out at ``now`` (s); the next is due one period (1/``rate`` Hz) on."""
+        period = 1.0 / float(rate)
+        nxt = self.next + period
+        self.next = nxt if nxt > now else now + period
+
+
 @dataclass
 class Command:
     kind: str
@@ -39,12 +58,16 @@ class RunSession:
     """Run control around a ``Protocol``.
 
     protocol: what to run (or None until ``select``); viewers: Viewer(s) to stream to;
-    rate: snapshots per second (Hz); sources: name → protocol factory for ``select``;
-    autostart: start running as soon as ``serve()`` begins.
+    rate: snapshots per second (Hz; may change while running); sources: name → protocol
+    factory for ``select``; autostart: start running as soon as ``serve()`` begins;
+    clock: seconds on the session thread (default ``time.perf_counter``): it paces the
+    snapshots and measures the run's speed, so a test can inject one and check the schedule
+    without depending on how fast the machine is.
     """
 
     def __init__(self, protocol: Protocol | None = None, viewers=None, rate: float = 10.0,
-                 sources: dict | None = None, autostart: bool = False, source_name: str | None = None):
+                 sources: dict | None = None, autostart: bool = False, source_name: str | None = None,
+                 clock=None):
         if not (float(rate) > 0):
             raise ValueError("rate must be > 0 (Hz)")
         self.protocol = protocol
@@ -65,7 +88,8 @@ class RunSession:
         self._q: queue.Queue[Command] = queue.Queue()
         self._capture: Capturer | None = None
         self._thread: threading.Thread | None = None
-        self._next_publish = 0.0
+        self._clock = clock or _time.perf_counter
+        self._pacer = Pacer()
         self._steps_per_second = None
         self._run_seconds = 0.0
         self._run_steps = 0
@@ -356,10 +380,10 @@ class RunSession:
         # a callback about every 5 ms of simulation (and at least one per publish period)
         every = 1 if sps is None else max(1, min(int(sps * 0.005), int(sps / (4 * self.rate)) or 1))
         start_step = sim.step_count
-        t0 = _time.perf_counter()
+        t0 = self._clock()
         self._budgeted = budgeted
         self.protocol.advance(sim, n, callback=self._tick, callback_every=every)
-        dt = _time.perf_counter() - t0
+        dt = self._clock() - t0
         done = sim.step_count - start_step
         if done > 0 and dt > 0:
             self._run_seconds += dt
@@ -370,8 +394,8 @@ class RunSession:
             self.rate_measured = sim.model.n_balls * self._run_steps / self._run_seconds
 
     def _tick(self, sim) -> bool:
-        now = _time.perf_counter()
-        if now >= self._next_publish:
+        now = self._clock()
+        if self._pacer.due(now):
             self._publish(now)
         # stop the chunk when a command waits (not during a "step": it runs to its end)
         return (not self._budgeted) and not self._q.empty()
@@ -379,10 +403,7 @@ class RunSession:
     def _publish(self, now: float | None = None, state: str | None = None) -> None:
         if self.sim is None or self._capture is None:
             return
-        now = _time.perf_counter() if now is None else now
-        period = 1.0 / self.rate
-        nxt = self._next_publish + period
-        self._next_publish = nxt if nxt > now else now + period
+        self._pacer.published(self._clock() if now is None else now, self.rate)
         sim = self.sim
         left = self.protocol.remaining_steps(sim)
         total = None if left is None else sim.step_count + left
