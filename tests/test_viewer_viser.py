@@ -125,3 +125,36 @@ def test_view_reports_bad_input_in_one_line(tmp_path, capsys):
     assert len(err) == 1 and err[0].startswith("mastic: error: scene") and "file not found" in err[0]
     assert main(["--color-by", "mood", "--headless-steps", "1"]) == 2
     assert "--color-by" in capsys.readouterr().err
+
+
+def test_the_run_waits_for_the_first_browser(tmp_path):
+    """``mastic view`` builds the scene and starts the run only when a client connects, so a
+    newcomer sees the pour from its start; a second client changes nothing."""
+    import threading
+    from app.viewer.bench import _drain_client
+    v = ViserViewer(port=0, gui=True, nice=0)
+    s = RunSession(DemoProtocol(balls=100, duration=5.0), v, rate=10.0, autostart=False)
+    v.start_on_first_client()
+    stop = threading.Event()
+    counter = {"bytes": 0, "messages": 0}
+
+    def script(s):
+        assert s.wait_state("ready", 120)
+        time.sleep(0.5)
+        assert s.state == "ready" and s.step == 0          # nobody looks: nothing runs
+        threading.Thread(target=_drain_client, args=(v.url, stop, counter), daemon=True).start()
+        assert s.wait_state("running", 60)
+        s.pause().result(60)
+        threading.Thread(target=_drain_client, args=(v.url, stop, counter), daemon=True).start()
+        end = time.monotonic() + 60
+        while len(v.server.get_clients()) < 2:
+            assert time.monotonic() < end, "the second client never connected"
+            time.sleep(0.05)
+        time.sleep(0.5)
+        assert s.state == "paused"                          # a second client does not restart it
+        assert counter["messages"] > 0
+    try:
+        s.drive(script, timeout=60)
+    finally:
+        stop.set()
+        v.close()

@@ -79,12 +79,25 @@ class _Existing:
         return {}
 
 
+def _camera_message() -> bytes:
+    """The camera pose a browser sends first: viser counts a client as connected (and runs
+    its on-connect callbacks) from that message on."""
+    import msgspec.msgpack
+    from viser import _messages
+    msg = _messages.ViewerCameraMessage(wxyz=(1.0, 0.0, 0.0, 0.0), position=(0.1, 0.1, 0.1), fov=1.0, near=0.001,
+                                        far=100.0, image_height=600, image_width=800, look_at=(0.0, 0.0, 0.0),
+                                        up_direction=(0.0, 0.0, 1.0))
+    return msgspec.msgpack.encode(msg.as_serializable_dict())
+
+
 def _drain_client(url: str, stop: threading.Event, counter: dict) -> None:
-    """A websocket client that receives (and drops) everything the viser server sends."""
+    """A websocket client that announces itself as a browser does (a camera pose) and then
+    receives (and drops) everything the viser server sends."""
     import viser
     from websockets.sync.client import connect
     with connect(url.replace("http", "ws"), subprotocols=[f"viser-v{viser.__version__}"], max_size=None,
                  open_timeout=30) as ws:
+        ws.send(_camera_message())
         while not stop.is_set():
             try:
                 msg = ws.recv(timeout=0.2)

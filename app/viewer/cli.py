@@ -1,6 +1,7 @@
 """``mastic view``: watch a run live in a browser.
 
-  mastic view                      the built-in demo (2000 spheres poured into a cylinder)
+  mastic view                      the built-in demo (2000 spheres poured into a cylinder);
+                                   the run starts when the first browser opens the page
   mastic view SCENE.toml           a scene file
   mastic view --play RUN.viser     play a recording back (viser's static client)
 
@@ -35,6 +36,8 @@ def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--record", metavar="FILE.viser", help="record the run to a .viser file (saved on exit)")
     p.add_argument("--headless-steps", type=int, metavar="N", help="run N steps without a browser, then exit")
     p.add_argument("--paused", action="store_true", help="build the scene but wait for Start")
+    p.add_argument("--start-now", action="store_true",
+                   help="start the run at once (default: when the first browser connects)")
     p.add_argument("--viewer-priority", choices=list(PRIORITIES), default="idle",
                    help="CPU priority of the viewer's threads: idle (default; the simulation first, fewer "
                         "frames when it uses every core), low or normal (steadier frames, slower simulation)")
@@ -112,7 +115,14 @@ def run(args) -> int:
         print(f"mastic view: warning: listening on {args.host}; anyone who can reach it can control the run",
               file=sys.stderr, flush=True)
     _say(f"Mastic viewer: {viewer.url}  (open it in a browser; Ctrl-C to quit)")
-    session = RunSession(proto, [viewer], rate=args.rate, sources=srcs, autostart=not args.paused, source_name=name)
+    session = RunSession(proto, [viewer], rate=args.rate, sources=srcs, autostart=args.start_now and not args.paused,
+                         source_name=name)
+    if args.paused:
+        print("mastic view: press Start in the page to run the scene", file=sys.stderr, flush=True)
+    elif not args.start_now:
+        viewer.start_on_first_client()
+        print("mastic view: the run starts when a browser opens the page (--start-now: at once)",
+              file=sys.stderr, flush=True)
     _term_is_interrupt()
     try:
         session.serve()

@@ -194,6 +194,19 @@ class ViserViewer(Viewer):
             except OSError as exc:
                 self.g_rec_status.content = f"could not save: {exc}"
 
+    def start_on_first_client(self) -> None:
+        """Start the session's run when the first browser connects, so that whoever opens
+        the page sees the run from its first step (not a pour that finished before the page
+        loaded). Later connections change nothing; Start/Pause work as usual."""
+        first = threading.Event()
+
+        def connected(_client) -> None:
+            # in viser's thread pool: only enqueue (the session thread runs Taichi)
+            if not first.is_set() and self.session is not None:
+                first.set()
+                self.session.start()
+        self.server.on_client_connect(connected)
+
     def session_changed(self) -> None:
         """Refresh the run-control widgets (called from the session thread)."""
         if not self._gui_enabled:
@@ -517,12 +530,22 @@ class ViserViewer(Viewer):
 
 @contextlib.contextmanager
 def _quiet(on: bool):
-    """Silence viser's banner and status prints (our CLI prints the address itself)."""
+    """Silence viser's banner and status prints (our CLI prints the address itself). viser
+    prints them with rich, whose console in a notebook writes display outputs instead of
+    stdout (a box with the port and "Server stopped" in every cell that makes a view), so
+    rich's console is muted as well as stdout."""
     if not on:
         yield
         return
-    with contextlib.redirect_stdout(io.StringIO()):
-        yield
+    import rich
+    console = rich.get_console()
+    was = console.quiet
+    console.quiet = True
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):
+            yield
+    finally:
+        console.quiet = was
 
 
 _PALETTE = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f"]
