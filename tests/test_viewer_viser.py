@@ -66,6 +66,14 @@ def test_scene_tree_and_recording_of_a_live_run(tmp_path):
         assert any(n.startswith("/mastic/chains/bin") for n in names)
         balls = v._handles["/mastic/balls"]
         assert balls.batched_positions.shape == (200, 3)
+        # the camera frames the specimen of the first frame: looks at the centre of its box,
+        # whose bounding sphere fills most of viser's 75° view and fits inside it
+        r = v.info.radius[:, None]
+        lo, hi = (v.info.position0 - r).min(axis=0), (v.info.position0 + r).max(axis=0)
+        eye, look = np.array(v.server.initial_camera.position), np.array(v.server.initial_camera.look_at)
+        assert np.allclose(look, 0.5 * (lo + hi), rtol=0, atol=1e-9)
+        fill = 0.5 * np.linalg.norm(hi - lo) / np.linalg.norm(eye - look) / np.sin(np.radians(37.5))
+        assert 0.8 < fill < 1.0
         assert np.allclose(balls.batched_scales, v.info.radius, rtol=1e-6)
         # a section plane redraws the paused snapshot with fewer balls and a plane node
         v.set_options(section=True, section_axis="y", section_position=0.5)

@@ -283,8 +283,12 @@ class ViserViewer(Viewer):
             lo, hi = info.lo, info.hi
         center = 0.5 * (lo + hi)
         ext = max(float(np.linalg.norm(hi - lo)), 1e-6)
-        # from the + side of every axis: the section plane hides the balls facing the camera
-        self._camera = (tuple(center + ext * np.array([1.0, 1.2, 0.7])), tuple(center), 0.01 * ext)
+        # from the + side of every axis (the section plane hides the balls facing the camera),
+        # at the distance where the box's bounding sphere (radius ext/2) just fills viser's
+        # 75° field of view, with a little margin: the specimen fills the view
+        direction = np.array([1.0, 1.2, 0.7]) / np.linalg.norm([1.0, 1.2, 0.7])
+        distance = 1.1 * 0.5 * ext / math.sin(0.5 * math.radians(75.0))
+        self._camera = (tuple(center + distance * direction), tuple(center), 0.01 * ext)
         self._send_camera()
         for client in self.server.get_clients().values():
             client.camera.position, client.camera.look_at = self._camera[0], self._camera[1]
