@@ -49,6 +49,9 @@ class Embedded:
         self.height = int(height)
         self.title = title
 
+    def __repr__(self) -> str:
+        return f"viser view ({len(self.data) / 1e3:.0f} kB of scene data; interactive in a running notebook)"
+
     def html(self) -> str:
         import base64
         from app.viewer.recording import client_index
@@ -75,11 +78,13 @@ class Embedded:
 
 class LiveView:
     """A viser server showing ``sim``; ``run`` advances the simulation on this thread and
-    streams snapshots at ``rate`` Hz. In a cell it shows as an IFrame of the server."""
+    streams snapshots at ``rate`` Hz. In a cell it shows as an IFrame of the server.
+    port: None (default) takes a free port on ``host``."""
 
-    def __init__(self, sim, rate: float = 10.0, height: int = 600, host: str = "127.0.0.1", port: int = 8080,
+    def __init__(self, sim, rate: float = 10.0, height: int = 600, host: str = "127.0.0.1", port: int | None = None,
                  options: DisplayOptions | None = None, title: str = ""):
         from app.viewer.viser_backend import ViserViewer
+        port = _free_port() if port is None else port    # two notebooks (or a rerun) never share one
         self.sim = sim
         self.rate = float(rate)
         self.height = int(height)
@@ -110,6 +115,9 @@ class LiveView:
 
     def set_options(self, **changes) -> None:
         self.viewer.set_options(**changes)
+
+    def __repr__(self) -> str:
+        return f"live view at {self.url} (served while this kernel runs)"
 
     def _repr_html_(self) -> str:
         return (f'<iframe src="{self.url}" width="100%" height="{self.height}" style="border:1px solid #ddd">'

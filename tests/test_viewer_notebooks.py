@@ -60,6 +60,13 @@ def test_quickstart_notebook_runs_and_shows_views_and_plots(monkeypatch, tmp_pat
     assert allhtml.count("__VISER_EMBED_DATA__") >= 2                 # snapshot and recording
     assert allhtml.count("<polyline") >= 2                            # the plots
     assert "80 balls" in alltext and "contacts" in alltext
+    # the settled bed is in balance: floor reaction + mould friction = weight (averaged over
+    # 50 ms of a rattling bed: within 5 %), and the floor takes most of it
+    weight, floor, mould, share = (float(v) for v in re.search(
+        r"weight ([\d.e+-]+) N: floor carries ([\d.e+-]+) N, mould friction ([\d.e+-]+) N, together ([\d.]+) %",
+        alltext).groups())
+    assert floor + mould == pytest.approx(weight, rel=0.05) and share == pytest.approx(100, abs=5)
+    assert floor > 0.5 * weight
     snap, anim = embedded_nodes(allhtml, tmp_path)
     assert {"/mastic/balls", "/mastic/section", "/mastic/walls/mould"} <= snap    # cut open
     assert any(n.startswith("/mastic/chains/bin") for n in snap)
@@ -92,3 +99,19 @@ def test_pavement_notebook_loads_a_bonded_slab_and_cracks_it(monkeypatch, tmp_pa
     assert any(n.startswith("/mastic/chains/bin") for n in snaps[0])
     assert "/mastic/bonds/intact" in snaps[0]
     assert "/mastic/bonds/broken_in_tension" in snaps[1]
+
+
+@pytest.mark.parametrize("name,pictures", [("quickstart.ipynb", 2), ("shapes.ipynb", 1), ("pavement.ipynb", 2)])
+def test_the_shipped_notebooks_carry_small_outputs(name, pictures):
+    """The notebooks in the repository read on a code host without running: every code cell
+    ran (in order, none failed), the 3D views are stored as pictures (``python -m app.docs
+    notebooks``), and no cell holds the viser client, viser's server box or a dead IFrame."""
+    path = os.path.join(NOTEBOOKS, name)
+    assert os.path.getsize(path) < 300_000
+    nb = nbformat.read(path, as_version=4)
+    code = code_cells(nb)
+    assert [c.execution_count for c in code] == list(range(1, len(code) + 1))
+    pngs = sum("image/png" in o.get("data", {}) for c in code for o in c.get("outputs", []))
+    assert pngs >= pictures
+    text = nbformat.writes(nb)
+    assert "__VISER_EMBED_DATA__" not in text and "Server stopped" not in text and "<iframe" not in text
