@@ -66,6 +66,14 @@ def test_scene_tree_and_recording_of_a_live_run(tmp_path):
         assert any(n.startswith("/mastic/chains/bin") for n in names)
         balls = v._handles["/mastic/balls"]
         assert balls.batched_positions.shape == (200, 3)
+        # the camera frames the specimen of the first frame: looks at the centre of its box,
+        # whose bounding sphere fills most of viser's 75° view and fits inside it
+        r = v.info.radius[:, None]
+        lo, hi = (v.info.position0 - r).min(axis=0), (v.info.position0 + r).max(axis=0)
+        eye, look = np.array(v.server.initial_camera.position), np.array(v.server.initial_camera.look_at)
+        assert np.allclose(look, 0.5 * (lo + hi), rtol=0, atol=1e-9)
+        fill = 0.5 * np.linalg.norm(hi - lo) / np.linalg.norm(eye - look) / np.sin(np.radians(37.5))
+        assert 0.8 < fill < 1.0
         assert np.allclose(balls.batched_scales, v.info.radius, rtol=1e-6)
         # a section plane redraws the paused snapshot with fewer balls and a plane node
         v.set_options(section=True, section_axis="y", section_position=0.5)
@@ -125,3 +133,36 @@ def test_view_reports_bad_input_in_one_line(tmp_path, capsys):
     assert len(err) == 1 and err[0].startswith("mastic: error: scene") and "file not found" in err[0]
     assert main(["--color-by", "mood", "--headless-steps", "1"]) == 2
     assert "--color-by" in capsys.readouterr().err
+
+
+def test_the_run_waits_for_the_first_browser(tmp_path):
+    """``mastic view`` builds the scene and starts the run only when a client connects, so a
+    newcomer sees the pour from its start; a second client changes nothing."""
+    import threading
+    from app.viewer.bench import _drain_client
+    v = ViserViewer(port=0, gui=True, nice=0)
+    s = RunSession(DemoProtocol(balls=100, duration=5.0), v, rate=10.0, autostart=False)
+    v.start_on_first_client()
+    stop = threading.Event()
+    counter = {"bytes": 0, "messages": 0}
+
+    def script(s):
+        assert s.wait_state("ready", 120)
+        time.sleep(0.5)
+        assert s.state == "ready" and s.step == 0          # nobody looks: nothing runs
+        threading.Thread(target=_drain_client, args=(v.url, stop, counter), daemon=True).start()
+        assert s.wait_state("running", 60)
+        s.pause().result(60)
+        threading.Thread(target=_drain_client, args=(v.url, stop, counter), daemon=True).start()
+        end = time.monotonic() + 60
+        while len(v.server.get_clients()) < 2:
+            assert time.monotonic() < end, "the second client never connected"
+            time.sleep(0.05)
+        time.sleep(0.5)
+        assert s.state == "paused"                          # a second client does not restart it
+        assert counter["messages"] > 0
+    try:
+        s.drive(script, timeout=60)
+    finally:
+        stop.set()
+        v.close()
