@@ -8,7 +8,7 @@ from .errors import ConfigError, MasticError, NumericalError
 
 # The engine's names load on first use, so the Taichi-free modules (errors, atomic) can be
 # imported by shapes/ and the command line without starting Taichi.
-_LAZY = {"Material": "materials", "SceneBuilder": "builder", "Region": "measure", "Settings": "simulation",
+_LAZY = {"Material": "materials", "SceneBuilder": "builder", "Region": "measure", "Settings": "settings",
          "Simulation": "simulation", "scenefile": None}
 
 __all__ = ["ConfigError", "MasticError", "NumericalError", "Material", "SceneBuilder", "Region",

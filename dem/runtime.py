@@ -36,7 +36,7 @@ _backend: str | None = None
 _generation = 0
 
 
-PRECISIONS = ("f64", "f32", "mixed")   # "mixed": f64 absolute positions, f32 everything else
+from .settings import PRECISIONS, check_precision  # noqa: E402 (kept beside its users; Taichi-free for scene files)
 
 
 def real_type(precision: str):
@@ -45,7 +45,7 @@ def real_type(precision: str):
         return ti.f64
     if precision in ("f32", "mixed"):
         return ti.f32
-    raise ConfigError("simulation.precision", precision, "allowed: " + ", ".join(f'"{p}"' for p in PRECISIONS))
+    check_precision(precision)
 
 
 def position_type(precision: str):

@@ -17,8 +17,7 @@ from .builder import SceneBuilder
 from .errors import ConfigError
 from .materials import Material, foreign_keys
 from .measure import Region, region_from_config
-from .runtime import PRECISIONS
-from .simulation import Settings
+from .settings import PRECISIONS, Settings
 
 REQUIRED = object()
 
