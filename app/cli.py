@@ -18,9 +18,9 @@ import warnings
 
 def _run(args) -> int:
     from dem import scenefile
+    scene = scenefile.load(args.scene)   # a bad scene file fails here, before Taichi starts
     from .rundir import sigterm_raises
     from .runner import run_scene
-    scene = scenefile.load(args.scene)
     with sigterm_raises():
         res = run_scene(scene, args.out, overwrite=args.overwrite, quiet=args.quiet, resume=args.resume)
     print(f"{res['steps']} steps, {res['simulated_time']:.6g} s simulated in {res['wall_time']:.3g} s "
@@ -47,14 +47,28 @@ OVERWRITE_HELP = ("replace an earlier run directory (one with status.json and on
                   "current folder, the scene file's folder or a folder of other files)")
 
 
-def build_parser() -> argparse.ArgumentParser:
+class _Parser(argparse.ArgumentParser):
+    """An epilog given as a function is rendered only when the help is shown: `mastic run`'s
+    key reference loads the scene schema, which the other commands (and their start-up) need not."""
+
+    def format_help(self) -> str:
+        if callable(self.epilog):
+            self.epilog = self.epilog()
+        return super().format_help()
+
+
+def _scene_reference() -> str:
     from dem.scenefile import reference
-    p = argparse.ArgumentParser(prog="mastic", description="Mastic: DEM virtual laboratory for asphalt mixtures")
+    return reference()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="mastic", description="Mastic: DEM virtual laboratory for asphalt mixtures")
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run a scene file", formatter_class=argparse.RawDescriptionHelpFormatter,
                        description="Run a TOML scene file and write a run directory (config.toml, "
                                    "history.csv, result.json, checkpoint.npz, status.json).",
-                       epilog=reference())
+                       epilog=_scene_reference)
     r.add_argument("scene", help="scene file (TOML)")
     r.add_argument("--out", required=True, help="run directory to write")
     r.add_argument("--resume", help="checkpoint.npz of an earlier run of the same scene to continue from")

@@ -9,7 +9,6 @@ import numpy as np
 import tomli_w
 
 from dem.scenefile import Scene
-from dem.simulation import Simulation
 from .rundir import RunDirectory
 
 
@@ -74,6 +73,7 @@ def run_scene(scene: Scene, out: str, overwrite: bool = False, quiet: bool = Fal
     """Run ``scene`` and write its run directory; returns the result summary. The folder of
     the scene file (``scene.path``) and its parents are never replaced."""
     with RunDirectory(out, overwrite, protect=[scene.path] if scene.path else ()) as rd:
+        from dem.simulation import Simulation   # starts Taichi: only once the run directory is accepted
         sim = Simulation(scene.model, scene.settings, scene.regions, scene.record, scene.every)
         if resume:
             sim.load_checkpoint(resume)

@@ -3,12 +3,85 @@
 Each command runs in a fresh interpreter through ``app.cli.main`` and reports which modules
 it imported; Taichi (1–2 s of start-up) may load only once a simulation is built.
 """
+import json
 import os
 import subprocess
 import sys
+from pathlib import Path
+
+import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+MESH = os.path.join(ROOT, "assets", "meshes", "polyhedron_20v_d10mm.stl")
 SCENE = os.path.join(ROOT, "assets", "scenes", "chung_ooi_1_glass.toml")
+
+# stdout and stderr of the command are captured so the probe's own line is the only output
+PROBE = """
+import contextlib, io, json, sys
+out, err = io.StringIO(), io.StringIO()
+with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+    import app.cli
+    try:
+        rc = app.cli.main(sys.argv[1:])
+    except SystemExit as exc:      # --help exits through argparse
+        rc = exc.code
+print(json.dumps({"rc": rc, "stdout": out.getvalue(), "stderr": err.getvalue(),
+                  "taichi": sorted(m for m in sys.modules if m.split(".")[0] == "taichi"),
+                  "modules": sorted(m for m in sys.modules if m.split(".")[0] in ("dem", "shapes"))}))
+"""
+
+
+def probe(argv, cwd=ROOT):
+    env = dict(os.environ, PYTHONPATH=ROOT)   # this checkout's code, from any working folder
+    p = subprocess.run([sys.executable, "-c", PROBE, *argv], cwd=cwd, env=env, capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 0, p.stderr
+    return json.loads(p.stdout)
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["run", "--help"], ["view", "--help"], ["bench", "--help"],
+                                  ["shape", "--help"]])
+def test_help_never_imports_taichi(argv):
+    res = probe(argv)
+    assert res["rc"] == 0 and res["stdout"].startswith("usage: mastic")
+    assert res["taichi"] == []
+
+
+def test_run_help_still_lists_every_scene_key():
+    """The key reference is rendered when the help is shown, not when the parser is built."""
+    from dem.scenefile import reference
+    res = probe(["run", "--help"])
+    assert reference() in res["stdout"]
+    assert res["taichi"] == []
+
+
+def test_shape_params_json_never_imports_taichi_or_the_engine():
+    res = probe(["shape", "params", MESH, "--json"])
+    assert res["rc"] == 0, res["stderr"]
+    rows = json.loads(res["stdout"])      # the JSON asked for, alone on stdout
+    assert rows and rows[0]["file"].endswith("polyhedron_20v_d10mm.stl")
+    assert res["taichi"] == []
+    # nor the scene schema: only the Taichi-free error and atomic-write helpers of dem/
+    assert [m for m in res["modules"] if m.startswith("dem")] == ["dem", "dem.atomic", "dem.errors"]
+
+
+def test_bad_scene_file_fails_before_taichi(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(Path(SCENE).read_text().replace("safety = 0.05", "safety = 2.0", 1))
+    res = probe(["run", str(bad), "--out", str(tmp_path / "run"), "--quiet"])
+    assert res["rc"] == 2
+    assert res["stderr"].count("\n") == 1 and res["stderr"].startswith("mastic: error: simulation.safety")
+    assert res["taichi"] == [] and not (tmp_path / "run").exists()
+
+
+def test_refused_run_directory_fails_before_taichi(tmp_path):
+    """The run directory is checked before the engine starts: the current folder is refused."""
+    scene = tmp_path / "scene.toml"
+    scene.write_text(Path(SCENE).read_text())
+    res = probe(["run", str(scene), "--out", "."], cwd=tmp_path)
+    assert res["rc"] == 2 and res["stderr"].count("\n") == 1 and "mastic: error:" in res["stderr"]
+    assert res["taichi"] == []
+    assert sorted(os.listdir(tmp_path)) == ["scene.toml"]
 
 
 def test_scene_schema_and_settings_import_without_taichi():

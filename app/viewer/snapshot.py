@@ -28,8 +28,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dem import pairtable
-
 from . import geometry
 
 BOND_INTACT, BOND_TENSION, BOND_SHEAR = 0, 1, 2
@@ -162,6 +160,7 @@ def raw_state(e, cache: dict | None = None) -> dict | None:
         return None
     if getattr(getattr(e, "features", None), "bonds", False):
         return None          # bonds add their own contacts and hide the pairs they replace
+    from dem import pairtable   # imports Taichi: not at import, so `mastic view --help` starts without it
     n = e.n_balls
     npairs = int(e.n_pairs[None])
     # per-ball tables that only change when the engine reorders its balls (at a rebuild)
