@@ -15,7 +15,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .errors import ConfigError
 
@@ -100,6 +99,7 @@ def porosity(region: Region, position: np.ndarray, radius: np.ndarray, samples: 
     The solid is the union of the balls (centres, radii in m) and of ``solids``: (centre (m),
     bounding radius (m), inside(points) → bool mask) for bodies of other shapes (clumps
     counted by their true shape)."""
+    from scipy.spatial import cKDTree   # here, not at import: scene files and `mastic run --help` need no scipy
     lo, hi = region.bounds()
     vol_box = float(np.prod(hi - lo))
     h = (vol_box / samples) ** (1.0 / 3.0)

@@ -22,10 +22,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-import numpy as np
-
 from .errors import ShapeError
-from .io import MESH_SUFFIXES, load_mesh, save_stl
 
 MAX_SPHERES = 5000
 
@@ -86,6 +83,8 @@ def _out_path(suffix: str):
 # ----------------------------------------------------------------------------- params
 def _expand(items: Sequence[str]) -> list[tuple[str | None, Path | None, str | None]]:
     """(folder label, file, error) for every input; folders expand to their mesh files."""
+    from .io import MESH_SUFFIXES   # trimesh: imported by the commands, not by building the parser
+
     out = []
     for item in items:
         path = Path(item)
@@ -109,6 +108,7 @@ def _named(path, exc: Exception) -> str:
 
 def _measure(path: Path, scale: float) -> dict:
     """Parameter row (SI units) of one mesh file or clump template (.npz)."""
+    from .io import load_mesh
     from .params import clump_params, shape_params
     from .sieve import sieve_size_from_dimensions
 
@@ -190,11 +190,15 @@ def cmd_params(args: argparse.Namespace) -> int:
 
 # ----------------------------------------------------------------------------- make
 def _seed(value: int | None) -> int:
+    import numpy as np
     return int(np.random.SeedSequence().entropy % (2**32)) if value is None else value
 
 
 def cmd_make_polyhedron(args: argparse.Namespace) -> int:
     """``make polyhedron``: write a random convex polyhedron to an STL file."""
+    import numpy as np
+
+    from .io import save_stl
     from .params import shape_params
     from .polyhedron import random_polyhedron
 
@@ -211,6 +215,7 @@ def cmd_make_polyhedron(args: argparse.Namespace) -> int:
 def cmd_make_ellipsoid(args: argparse.Namespace) -> int:
     """``make ellipsoid``: write an ellipsoid mesh (semi-axes a >= b >= c in m) to STL."""
     from .ellipsoid import ellipsoid_mesh
+    from .io import save_stl
 
     a, b, c = args.axes
     if not a >= b >= c:
@@ -225,6 +230,7 @@ def cmd_make_ellipsoid(args: argparse.Namespace) -> int:
 def cmd_fill(args: argparse.Namespace) -> int:
     """``fill``: sphere-fill a mesh into a clump template (.npz) and print its report."""
     from .clump_fill import fill_spheres
+    from .io import load_mesh
 
     mesh = load_mesh(args.file, scale=args.scale)
     try:

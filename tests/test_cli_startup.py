@@ -27,6 +27,7 @@ with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         rc = exc.code
 print(json.dumps({"rc": rc, "stdout": out.getvalue(), "stderr": err.getvalue(),
                   "taichi": sorted(m for m in sys.modules if m.split(".")[0] == "taichi"),
+                  "heavy": sorted({m.split(".")[0] for m in sys.modules} & {"scipy", "trimesh", "viser"}),
                   "modules": sorted(m for m in sys.modules if m.split(".")[0] in ("dem", "shapes"))}))
 """
 
@@ -45,6 +46,8 @@ def test_help_never_imports_taichi(argv):
     res = probe(argv)
     assert res["rc"] == 0 and res["stdout"].startswith("usage: mastic")
     assert res["taichi"] == []
+    # nor what only running a command needs (shapes and the viewer load their names lazily)
+    assert res["heavy"] == []
 
 
 def test_run_help_still_lists_every_scene_key():
@@ -92,3 +95,18 @@ def test_scene_schema_and_settings_import_without_taichi():
     p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
     assert p.stdout.split() == ["2", "[]"]
+
+
+def test_lazy_packages_resolve_every_public_name():
+    """shapes and app.viewer load their names on first use; every name they export resolves."""
+    code = ("import shapes, app.viewer as v\n"
+            "for mod in (shapes, v):\n"
+            "    missing = [n for n in mod.__all__ if n not in mod._LAZY and n not in vars(mod)]\n"
+            "    assert not missing, missing\n"
+            "    assert all(getattr(mod, n) is not None for n in mod.__all__)\n"
+            "from shapes import fill_spheres, load_mesh\n"
+            "from app.viewer import RunSession, NullViewer\n"
+            "print('ok')")
+    p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.split() == ["ok"]

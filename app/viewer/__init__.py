@@ -19,14 +19,23 @@ only copies arrays (a few ms per snapshot at 20 000 balls); contacts, colours an
 are derived on the viewer thread, which by default runs in the idle scheduling class so it
 takes only CPU the simulation leaves (``--viewer-priority`` / ``Viewer.nice``).
 """
-from .base import HistoryBuffer, NullViewer, Viewer
-from .frame import COLOR_MODES, DisplayOptions, Frame, compose
-from .protocol import DemoProtocol, Param, Protocol, SceneFileProtocol, sources
-from .session import RunSession
-from .snapshot import SceneInfo, Snapshot
+import importlib
+
+# Names load on first use: `mastic` builds `mastic view`'s parser from app.viewer.cli without
+# importing frames and geometry (trimesh, seconds of start-up) for every other command.
+_LAZY = {**dict.fromkeys(("HistoryBuffer", "NullViewer", "Viewer"), "base"),
+         **dict.fromkeys(("COLOR_MODES", "DisplayOptions", "Frame", "compose"), "frame"),
+         **dict.fromkeys(("DemoProtocol", "Param", "Protocol", "SceneFileProtocol", "sources"), "protocol"),
+         "RunSession": "session", "SceneInfo": "snapshot", "Snapshot": "snapshot"}
 
 DEFAULT_RATE = 10.0
 
 __all__ = ["COLOR_MODES", "DEFAULT_RATE", "DemoProtocol", "DisplayOptions", "Frame", "HistoryBuffer", "NullViewer",
            "Param", "Protocol", "RunSession", "SceneFileProtocol", "SceneInfo", "Snapshot", "Viewer", "compose",
            "sources"]
+
+
+def __getattr__(name):
+    if name not in _LAZY:
+        raise AttributeError(f"module 'app.viewer' has no attribute {name!r}")
+    return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
