@@ -21,6 +21,7 @@ from .forces import ForceKernels, S_BALL_CONTACTS, S_WALL_CONTACTS, S_MAX_OVERLA
 from .integrate import IntegratorKernels
 from .model import Model
 from .probe import ProbeKernels
+from .walls.kernels import WallKernels
 
 MAX_CELLS = 1 << 23
 SERIAL_BELOW = 15000
@@ -145,7 +146,8 @@ def _grid_shape(model: Model, skin: float, rmax: float | None = None, n: int | N
 
 
 @ti.data_oriented
-class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ClumpKernels, ProbeKernels, BondKernels):
+class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ClumpKernels, ProbeKernels, BondKernels,
+             WallKernels):
     """Fields and kernels of one scene. ``skin`` (m) is the Verlet-list margin; ``lanes``:
     pairs per iteration of the force pass (default 4 on the CPU, 1 on a GPU)."""
 
@@ -211,6 +213,8 @@ class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ClumpKernels, P
         if self.n_walls:
             self._count_wall_entries(skin)
             self._fill_wall_entries(skin, went)
+            if self.features.planes or self.features.cylinders:
+                self.mark_wall_references()
         if self.features.bonds:
             self._link_pairs()
         self.rebuilds += 1

@@ -14,7 +14,7 @@ from . import pairtable
 from .contact.lanes import scale, norm_sqr, cross, pick, column, one_lane
 from .contact.response import respond
 from .contact.springs import spring, normal_strain_energy
-from .walls import closest_on_triangle
+from .walls import closest_on_triangle, cylinder_contact
 
 E_BODY, E_BOUNDARY, E_DAMPING, E_LOCAL, E_FRICTION = range(5)
 S_BALL_CONTACTS, S_WALL_CONTACTS, S_MAX_OVERLAP, S_MAX_FN, S_MAX_RATIO, S_STRAIN = range(6)
@@ -174,19 +174,11 @@ class ForceKernels:
             if kind == 1:
                 a = self.cyl_axis[w]
                 rel = ti.cast(x - self.cyl_point[w], self.real)
-                h = rel.dot(a)
-                radial = rel - h * a
-                rho = radial.norm()
-                if rho > 0.0 and 0.0 <= h <= self.cyl_length[w]:
-                    u = radial / rho
-                    if self.cyl_inside[w] == 1:
-                        delta = r + rho - self.cyl_radius[w]
-                        n = u
-                    else:
-                        delta = self.cyl_radius[w] + r - rho
-                        n = -u
+                delta, n, u = cylinder_contact(rel, r, a, self.cyl_radius[w], self.cyl_length[w], self.cyl_inside[w])
                 arm = rel + (r - 0.5 * ti.max(delta, 0.0)) * n    # axis point → contact point
-                v_wall = self.cyl_velocity[w] + (self.cyl_spin[w] * a).cross(arm)
+                # the face and the rims move with the axis, the spin and the change of radius
+                v_wall = (self.cyl_velocity[w] + (self.cyl_spin[w] * a).cross(arm)
+                          + self.cyl_radial_velocity[w] * u)
                 mat = self.cyl_material[w]
         if ti.static(self.features.meshes > 0):
             if kind == 2:

@@ -77,6 +77,7 @@ class IntegratorKernels:
                 self.plane_point[p] += dt * self.plane_velocity[p]
             for c in range(self.features.cylinders):
                 self.cyl_point[c] += dt * self.cyl_velocity[c]
+                self.cyl_radius[c] += dt * self.cyl_radial_velocity[c]
                 self.cyl_angle[c] += dt * self.cyl_spin[c]
             for m in range(self.features.meshes):
                 self.mesh_disp[m] += dt * self.mesh_velocity[m]
@@ -92,6 +93,7 @@ class IntegratorKernels:
         if ti.static(self.features.meshes > 0):
             for m in ti.static(range(self.features.meshes)):
                 thr = ti.min(thr, self.skin - ti.cast((self.mesh_disp[m] - self.mesh_disp_ref[m]).norm(), self.real))
+        thr = self.wall_travel_threshold(thr)
         if thr <= 0.0:
             self.rebuild_flag[None] = 1
         thr2 = thr * thr

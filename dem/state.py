@@ -14,6 +14,7 @@ import taichi as ti
 from . import pairtable
 
 from . import bonds as bonds_mod
+from .walls import kernels as walls_kernels
 
 
 @dataclass
@@ -36,7 +37,7 @@ _PAIR_FIELDS = ["nbr", "pair_xi", "pair_mr", "pair_force", "tpairs"]
 _GROUPED = {"pair_xi", "pair_mr", "pair_force"}   # stored by lane groups (pairtable)
 _WALL_ENTRY_FIELDS = ["went_wall", "went_xi", "went_mr", "went_force", "went_branch"]
 _SMALL_FIELDS = ["plane_point", "plane_velocity", "cyl_point", "cyl_velocity", "cyl_spin", "cyl_angle",
-                 "mesh_disp", "mesh_velocity", "mesh_disp_ref", "wall_force", "wall_moment"]
+                 "mesh_disp", "mesh_velocity", "mesh_disp_ref", "wall_force", "wall_moment"] + walls_kernels.MOTION_FIELDS
 
 
 def allocate(e, model, caps: Capacities, real, position_real=None) -> None:
@@ -180,6 +181,7 @@ def allocate(e, model, caps: Capacities, real, position_real=None) -> None:
     e.cyl_angle = ti.field(real, ncy)
     e.cyl_material = ti.field(ti.i32, ncy)
     e.cyl_gid = ti.field(ti.i32, ncy)
+    walls_kernels.allocate(e, model, real, preal)
     ntri = max(len(w.mesh_triangles), 1)
     e.n_triangles = len(w.mesh_triangles)
     e.tri = ti.Vector.field(3, preal, (ntri, 3))

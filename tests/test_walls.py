@@ -12,14 +12,14 @@ R, RHO = 0.005, 2500.0
 MASS = RHO * 4 / 3 * math.pi * R ** 3
 
 
-def _scene(walls, balls, mu=0.0, e=1.0, gravity=(0, 0, 0), record=(), every=1):
+def _scene(walls, balls, mu=0.0, e=1.0, gravity=(0, 0, 0), record=(), every=1, dt="auto"):
     b = SceneBuilder()
     b.add_material(hertz("m", 1e9, 0.3, RHO, mu=mu, e=e))
     for pos, vel in balls:
         b.add_ball(R, pos, vel, material="m")
     for kind, kw in walls:
         getattr(b, f"add_{kind}")(material="m", **kw)
-    return Simulation(b.finalize(), Settings(gravity=gravity, safety=0.1), record=list(record), every=every)
+    return Simulation(b.finalize(), Settings(gravity=gravity, safety=0.1, dt=dt), record=list(record), every=every)
 
 
 @pytest.mark.parametrize("inside", [True, False])
@@ -105,3 +105,59 @@ def test_moving_plane_kicks_ball_to_twice_its_speed():
     z = sim.wall_vector(0, "position")[2]
     sim.run(steps=10)
     assert sim.wall_vector(0, "position")[2] == z
+
+
+def _tube(radius, length, segments=64):
+    """Open tube z = 0 … length as a triangle mesh (m), a vertex at angle 0."""
+    phi = 2 * math.pi * np.arange(segments + 1) / segments
+    ring = np.stack([radius * np.cos(phi), radius * np.sin(phi), np.zeros_like(phi)], axis=1)
+    up = ring + [0.0, 0.0, length]
+    tris = []
+    for k in range(segments):
+        tris += [[ring[k], ring[k + 1], up[k + 1]], [ring[k], up[k + 1], up[k]]]
+    return np.array(tris, float)
+
+
+@pytest.mark.parametrize("inside", [True, False])
+def test_cylinder_rim_rebound_matches_the_mesh_tube(inside):
+    """A ball striking the top rim of a finite tube at 45° rebounds along the rim normal
+    with its speed (elastic), the tube taking 2 m v, exactly as the same tube as a mesh
+    wall does (in the plane of one of its vertices the mesh's closest point is that vertex,
+    which lies on the rim circle). Inside or outside, the rim is the same circle."""
+    Rc, L, v = 0.03, 0.02, 0.5
+    u = np.array([1.0, 0.0, 1.0]) / math.sqrt(2)       # from the rim point (Rc, 0, L) outwards-up
+    start = np.array([Rc, 0.0, L]) + u * (R + 1e-6)
+    runs = {}
+    for kind, kw in (("cylinder", dict(point=[0, 0, 0], axis=[0, 0, 1], radius=Rc, length=L, inside=inside)),
+                     ("mesh", dict(mesh=_tube(Rc, L)))):
+        sim = _scene([(kind, dict(name="tube", **kw))], [(start, -u * v)], record=["wall:tube:force"])
+        run_until_separated(sim)
+        runs[kind] = (sim.ball_vector(0, "velocity"), sim.history.array()[:, 2:5].sum(axis=0) * sim.dt)
+    vel, impulse = runs["cylinder"]
+    np.testing.assert_allclose(vel, u * v, rtol=1e-3, atol=1e-6)
+    np.testing.assert_allclose(impulse, -2 * MASS * v * u, rtol=1e-3, atol=1e-9)
+    np.testing.assert_allclose(vel, runs["mesh"][0], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(impulse, runs["mesh"][1], rtol=1e-9, atol=1e-15)
+
+
+def test_ball_dropped_on_a_post_rolls_off_its_rim():
+    """A ball dropped onto the top rim of a finite post (an outside cylinder), a little
+    outside its radius, is turned outwards by the rim instead of falling into the post's
+    face: it leaves with its energy (elastic; m g h + ½ m v² kept to 1e-5, the Verlet
+    error at this step) and the same
+    velocity as off the post as a mesh wall (same fixed step: an automatic one differs
+    with the walls' geometry, and gravity acts on the difference)."""
+    Rc, L, g = 0.03, 0.02, 9.81
+    start = [Rc + 0.3 * R, 0.0, L + R + 2e-3]
+    out = {}
+    for kind, kw in (("cylinder", dict(point=[0, 0, 0], axis=[0, 0, 1], radius=Rc, length=L, inside=False)),
+                     ("mesh", dict(mesh=_tube(Rc, L)))):
+        sim = _scene([(kind, kw)], [(start, [0, 0, 0])], gravity=(0, 0, -g), dt=3e-6)
+        run_until_separated(sim)
+        out[kind] = sim.ball_vector(0, "velocity"), sim.ball_vector(0, "position")
+    v, x = out["cylinder"]
+    assert v[0] > 0.2 * np.linalg.norm(v) and abs(v[1]) < 1e-9    # turned outwards, in its plane
+    assert x[2] > L - R                                             # left above the face: never reached it
+    energy = 0.5 * v @ v + g * x[2]
+    assert energy == pytest.approx(g * start[2], rel=1e-5)
+    np.testing.assert_allclose(v, out["mesh"][0], rtol=1e-9, atol=1e-12)

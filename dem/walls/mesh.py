@@ -1,4 +1,4 @@
-"""Wall geometry as Taichi functions: closest points on planes, cylinders and triangles."""
+"""Mesh walls: the closest point of a triangle, as a Taichi function."""
 import taichi as ti
 
 
