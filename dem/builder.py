@@ -66,6 +66,7 @@ class SceneBuilder:
         self._templates: list = []          # Template objects, in first-use order
         self._clumps: list[tuple] = []     # (template index, pos, quat, vel, omega, material, where)
         self._bond_rules: list[BondRule] = []
+        self._servos: dict[int, dict] = {}     # wall index → servo keys
 
     # ---- materials -------------------------------------------------------------------
     def add_material(self, material: Material | None = None, **params) -> Material:
@@ -223,6 +224,19 @@ class SceneBuilder:
         return self._wall("mesh", name, material, w, triangles=tris,
                           velocity=_vec3(velocity, f"{w}.velocity", "m/s"))
 
+    def add_servo(self, wall, where: str | None = None, **keys) -> None:
+        """Servo-control wall ``wall`` (the index returned by ``add_*`` or its name) from the
+        start of the run; ``keys`` as in ``WallHandle.servo`` (stress Pa, force N,
+        radial_stress Pa, area m², direction, gain -, max_speed m/s, every steps)."""
+        from .walls.servo import validate
+        g = next((k for k, wd in enumerate(self._walls) if k == wall or wd["name"] == str(wall)), None)
+        if g is None or isinstance(wall, bool):
+            raise ConfigError(where or "servo.wall", wall, "unknown wall; add the wall first")
+        wd = self._walls[g]
+        where = where or f"{wd['where']}.servo"
+        validate(wd["kind"], wd.get("length", math.inf), where, **keys)
+        self._servos[g] = dict(keys)
+
     # ---- bonds -----------------------------------------------------------------------
     def add_bonds(self, kind: str, gap: float | None = None, materials=None, region=None, pairs=None,
                   where: str | None = None, **params) -> int:
@@ -293,7 +307,7 @@ class SceneBuilder:
             mass[mem] = 1.0 / (1.0 / clumps.mass[c] + d2 / clumps.moments[c].min(axis=1))
         inertia = 0.4 * mass * radius ** 2
 
-        walls = Walls()
+        walls = Walls(servos={g: dict(k) for g, k in self._servos.items()})
         counts = {"plane": 0, "cylinder": 0, "mesh": 0}
         pl, cy, me = [], [], []
         seen = set()

@@ -3,6 +3,7 @@
 Names:
   ball:<i>:position|velocity|angular_velocity|force        (m, m/s, rad/s, N; x, y, z)
   wall:<name|i>:force|moment|position|velocity             (N, N·m, m, m/s; x, y, z)
+  wall:<name|i>:servo_error              (-; (measured − target) / target of its servo, NaN without one)
   clump:<k>:position|velocity|angular_velocity|orientation (m, m/s, rad/s; orientation w x y z)
   contacts:count|ball_count|wall_count|max_normal_force|max_overlap   (-, N, m)
   energy:kinetic|strain|body|boundary|damping|local_damping|friction|bond_strain|burgers|bond_break|total   (J)
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 from dataclasses import dataclass
 from typing import Callable
 
@@ -42,7 +44,7 @@ class Recorder:
 
 
 def _allowed(kind):
-    return {"ball": "ball:<i>:" + "|".join(_BALL), "wall": "wall:<name|i>:" + "|".join(_WALL),
+    return {"ball": "ball:<i>:" + "|".join(_BALL), "wall": "wall:<name|i>:" + "|".join(_WALL + ("servo_error",)),
             "clump": "clump:<k>:" + "|".join(_CLUMP),
             "energy": "energy:" + "|".join(ENERGIES), "contacts": "contacts:" + "|".join(CONTACTS),
             "measure": "measure:<region>:" + "|".join(_MEASURE), "bonds": "bonds:" + "|".join(BONDS)}.get(
@@ -59,6 +61,12 @@ def parse(name: str, sim, key: str = "history.record") -> Recorder:
             raise ConfigError(key, name, f"ball index must be 0 … {sim.model.n_balls - 1}")
         i, what = int(parts[1]), parts[2]
         return Recorder(name, [f"{name}:{c}" for c in XYZ], lambda s: list(s.ball_vector(i, what)))
+    if kind == "wall" and len(parts) == 3 and parts[2] == "servo_error":
+        try:
+            h = sim.walls[parts[1]]
+        except ConfigError:
+            raise ConfigError(key, name, f"unknown wall; walls: {', '.join(sim.model.walls.names) or 'none'}") from None
+        return Recorder(name, [name], lambda s: [h.servo_control.error if h.servo_control else math.nan])
     if kind == "wall" and len(parts) == 3 and parts[2] in _WALL:
         try:
             g = sim.model.walls.find(parts[1])

@@ -68,6 +68,7 @@ class Walls:
     mesh_origin: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     mesh_velocity: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     mesh_material: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
+    servos: dict = field(default_factory=dict)   # global index → servo keys (WallHandle.servo)
 
     @property
     def count(self) -> int:

@@ -104,6 +104,16 @@ CLOUD = {
     **_cloud_region("balls"),
     "seed": Key("int", 0, "-", "random seed"),
 }
+SERVO = {
+    "stress": Key("float", None, "Pa", "target stress on area, pushed along direction (give one of stress, force, radial_stress)"),
+    "force": Key("float", None, "N", "target force along direction"),
+    "radial_stress": Key("float", None, "Pa", "cylinder: target radial stress on 2πRL (or area)"),
+    "area": Key("float", None, "m²", "area the stress acts on"),
+    "direction": Key("vec3", None, "-", "direction the wall pushes the balls (plane: its normal)"),
+    "gain": Key("float", 0.5, "-", "PFC gain factor α, 0 < α < 2"),
+    "max_speed": Key("float", 0.1, "m/s", "speed limit of the wall"),
+    "every": Key("int", 10, "-", "steps between servo updates"),
+}
 WALL = {
     "type": Key("str", REQUIRED, "-", "wall type", ("plane", "cylinder", "mesh")),
     "name": Key("str", None, "-", "name used by recorders (wall:<name>:force); default its index"),
@@ -119,6 +129,8 @@ WALL = {
     "scale": Key("float", 1.0, "-", "mesh: factor applied to the file's coordinates (1e-3 for mm)"),
     "offset": Key("vec3", [0.0, 0.0, 0.0], "m", "mesh: translation applied after scaling"),
     "velocity": Key("vec3", [0.0, 0.0, 0.0], "m/s", "prescribed translational velocity"),
+    "servo": Key("servo", None, "-", "servo control, a table of: " + "; ".join(
+        f"{k} [{v.unit}] {v.doc}" for k, v in SERVO.items())),
 }
 MEASURE = {
     "name": Key("str", REQUIRED, "-", "region name used by recorders (measure:<name>:porosity)"),
@@ -241,6 +253,8 @@ def _coerce(k: Key, value, where: str):
                 isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in p) for p in value)):
             fail("must be a list of [i, j] ball index pairs")
         return [list(p) for p in value]
+    if k.kind == "servo":
+        return _table(SERVO, value, where)
     if k.kind == "pair":
         if not isinstance(value, list) or len(value) != 2 or not all(isinstance(v, str) for v in value):
             fail('must be a list of two material names, e.g. ["glass", "steel"]')
@@ -387,18 +401,20 @@ def build(config: dict, base_dir: str = ".") -> Scene:
         if t == "plane":
             if w["normal"] is None:
                 raise ConfigError(f"{where}.normal", None, "is required for a plane wall")
-            b.add_plane(w["point"], w["normal"], w["material"], w["velocity"], w["name"], where)
+            g = b.add_plane(w["point"], w["normal"], w["material"], w["velocity"], w["name"], where)
         elif t == "cylinder":
             if w["axis"] is None or w["radius"] is None:
                 raise ConfigError(f"{where}.{'axis' if w['axis'] is None else 'radius'}", None,
                                   "is required for a cylinder wall")
-            b.add_cylinder(w["point"], w["axis"], w["radius"], w["material"], w["inside"], w["length"],
-                           w["velocity"], w["angular_velocity"], w["name"], where)
+            g = b.add_cylinder(w["point"], w["axis"], w["radius"], w["material"], w["inside"], w["length"],
+                               w["velocity"], w["angular_velocity"], w["name"], where)
         else:
             if w["file"] is None:
                 raise ConfigError(f"{where}.file", None, "is required for a mesh wall")
             path = w["file"] if os.path.isabs(w["file"]) else os.path.join(base_dir, w["file"])
-            b.add_mesh(path, w["material"], w["velocity"], w["name"], where, w["scale"], w["offset"])
+            g = b.add_mesh(path, w["material"], w["velocity"], w["name"], where, w["scale"], w["offset"])
+        if w["servo"] is not None:
+            b.add_servo(g, f"{where}.servo", **w["servo"])
     sim = config["simulation"]
     settings = Settings(dt=sim["dt"], safety=sim["safety"], gravity=tuple(sim["gravity"]),
                         local_damping=sim["local_damping"], precision=sim["precision"], arch=sim["arch"],

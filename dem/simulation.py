@@ -21,6 +21,7 @@ from .history import History, parse
 from .measure import Region, coordination_number, porosity, stress
 from .model import Model
 from .timestep import critical_step
+from .walls.handle import WallSet
 
 CHECKPOINT_VERSION = 1
 
@@ -133,6 +134,12 @@ class Simulation:
         self._energy0 = None
         self._reads: dict = {}
         self._inside = None
+        # walls: handles by name or index; controllers: objects with ``every`` (steps) and
+        # ``update(sim)``, called between steps (a servo from the scene starts here)
+        self.walls = WallSet(self)
+        self.controllers: list = []
+        for g, keys in self.model.walls.servos.items():
+            self.walls[g].servo(**keys)
         self.history = History([parse(r, self) for r in record], every)
         if not (int(every) >= 1):
             raise ConfigError("history.every", every, "must be an integer ≥ 1 (steps)")
@@ -170,7 +177,9 @@ class Simulation:
         """Advance by ``steps`` steps or ``duration`` seconds (one of them).
 
         callback(sim) is called every ``callback_every`` steps; returning True stops the run.
-        progress(done, total) is called about every 1 % of the run.
+        progress(done, total) is called about every 1 % of the run. The ``controllers``
+        (a wall's servo) are updated every ``every`` steps of theirs, before the history row
+        and the callback of that step.
         """
         self._check_alive()
         if (steps is None) == (duration is None):
@@ -198,6 +207,7 @@ class Simulation:
         # that step keeps dt_kicked even if a rebuild has shrunk self.dt since
         kicked = False
         dt_kicked = self.dt
+        ctl = self.controllers
 
         def more(k):
             if t_end is None:
@@ -212,7 +222,8 @@ class Simulation:
             ends = (k + 1 >= steps) if t_end is None else not (self.time + dt < t_end - 0.5 * self.dt)
             read = (ends or (recording and n % every == 0) or n % check == 0
                     or (callback is not None and n % callback_every == 0)
-                    or (progress is not None and (k + 1) % tick == 0))
+                    or (progress is not None and (k + 1) % tick == 0)
+                    or (ctl and any(n % c.every == 0 for c in ctl)))
             fuse = e.can_fuse and not read
             dt_next = self.dt
             if not kicked:
@@ -229,6 +240,10 @@ class Simulation:
             self._reads.clear()
             k += 1
             last = not more(k)
+            if ctl:
+                for c in list(ctl):
+                    if self.step_count % c.every == 0:
+                        c.update(self)
             if self.step_count % every == 0:
                 self.history.take(self)
             if self.step_count % check == 0 or last:
