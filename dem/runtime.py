@@ -9,6 +9,8 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import sys
+import time
 import warnings
 from dataclasses import dataclass
 
@@ -57,6 +59,39 @@ def position_type(precision: str):
     return ti.f32 if precision == "f32" else ti.f64
 
 
+# Taichi guards its offline kernel cache with a lock file that it creates and deletes; a
+# process killed while holding it (Ctrl-C at start-up, kill -9, a crashed test worker) leaves
+# it behind, and from then on every process fails to take it ("Lock .../ticache.lock
+# failed"), loads nothing from the cache and stores nothing: every start compiles cold. A
+# holder keeps it for well under a second (reading or writing the cache's metadata), so a
+# lock older than this is stale.
+STALE_LOCK_S = 120.0
+
+
+def cache_folder() -> str:
+    """The offline kernel cache folder Taichi will use (TI_OFFLINE_CACHE_FILE_PATH or its default)."""
+    return os.environ.get("TI_OFFLINE_CACHE_FILE_PATH") or ti.lang.impl.default_cfg().offline_cache_file_path
+
+
+def clear_stale_cache_lock(folder: str, max_age: float = STALE_LOCK_S) -> bool:
+    """Remove ``folder``/ticache.lock when it is older than ``max_age`` seconds (left by a
+    killed process); return True when one was removed. A fresh lock is left to its holder."""
+    lock = os.path.join(folder, "ticache.lock")
+    try:
+        age = time.time() - os.path.getmtime(lock)
+    except OSError:
+        return False
+    if age <= max_age:
+        return False
+    try:
+        os.remove(lock)
+    except OSError:
+        return False
+    print(f"mastic: removed a stale Taichi cache lock {lock} ({age:.0f} s old, left by a killed process)",
+          file=sys.stderr)
+    return True
+
+
 def ensure(cfg: RuntimeConfig) -> str:
     """Initialise Taichi for ``cfg`` unless it already is; return the backend in use.
 
@@ -71,6 +106,7 @@ def ensure(cfg: RuntimeConfig) -> str:
         return _backend
     if _current is not None:
         ti.reset()
+    clear_stale_cache_lock(cache_folder())
     # fast_math: about 25 % faster force passes; non-finite values are therefore detected
     # on numpy copies (Simulation.check_health), never inside kernels
     # cfg_optimization off: Taichi's control-flow passes grow with the square of a kernel's

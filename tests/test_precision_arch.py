@@ -36,3 +36,23 @@ def test_cuda_request_falls_back_to_cpu_without_a_gpu():
     with pytest.warns(RuntimeWarning, match="no CUDA device"):
         sim = _impact("f64", arch="cuda")
     assert sim.backend == "cpu"
+
+
+def test_a_stale_kernel_cache_lock_is_removed_and_a_fresh_one_kept(tmp_path, capsys):
+    """A lock left by a killed process (older than STALE_LOCK_S) would make every later
+    start compile cold; it is removed with a line on stderr. A lock younger than that
+    belongs to a live holder and stays."""
+    import os
+    import time
+    from dem import runtime
+    lock = tmp_path / "ticache.lock"
+    lock.write_bytes(b"")
+    assert not runtime.clear_stale_cache_lock(str(tmp_path))
+    assert lock.exists()
+    old = time.time() - runtime.STALE_LOCK_S - 5.0
+    os.utime(lock, (old, old))
+    assert runtime.clear_stale_cache_lock(str(tmp_path))
+    assert not lock.exists()
+    err = capsys.readouterr().err
+    assert "stale Taichi cache lock" in err and str(lock) in err
+    assert not runtime.clear_stale_cache_lock(str(tmp_path))   # nothing left to remove
