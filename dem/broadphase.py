@@ -260,6 +260,7 @@ class BroadphaseKernels:
         self._permute_int(self.material)
         self._permute_int(self.ball_id)
         self._permute_int(self.ball_cell)
+        self._permute_vec(self.peak)
         if ti.static(self.features.body_forces):
             self._permute_vec(self.body_force)
         if ti.static(self.features.clumps):

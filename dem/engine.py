@@ -226,6 +226,19 @@ class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ClumpKernels, P
                 "max_overlap": float(s[S_MAX_OVERLAP]), "max_normal_force": float(s[S_MAX_FN]),
                 "max_overlap_ratio": float(s[S_MAX_RATIO]), "strain": float(s[S_STRAIN])}
 
+    def peaks(self) -> dict[str, np.ndarray]:
+        """Per ball (scene order), the largest since ``reset_peaks``: overlap of its contacts
+        over its own radius (-), the other body of that contact (ball index ≥ 0, −1 − wall
+        index) and displacement in one step over its radius, |v| dt / r (-)."""
+        n = self.n_balls
+        p = self.peak.to_numpy()[:n][self.slot_of.to_numpy()[:n]]
+        return {"overlap_ratio": p[:, 0], "partner": np.rint(p[:, 2]).astype(np.int64),
+                "step_travel": np.sqrt(p[:, 1])}
+
+    def reset_peaks(self) -> None:
+        """Start the per-ball peaks of ``peaks`` afresh (the health check has read them)."""
+        self.peak.fill(0.0)
+
     def contacts(self) -> dict[str, np.ndarray]:
         """Active contacts as numpy arrays.
 

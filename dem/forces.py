@@ -115,41 +115,79 @@ class ForceKernels:
     @ti.func
     def _ball_side(self, i, dt):
         """Force (N) and torque (N·m) on ball i from its contacts: its pairs as ball i (its
-        row), as partner (through the transposed list) and its wall contacts."""
+        row), as partner (through the transposed list) and its wall contacts; and its
+        deepest contact for the health check (``_note_peaks``): half its overlap (m), its
+        entry and which table holds it (0 row, 1 transposed row, 2 wall entries)."""
         ri = self.radius[i]
         f_acc = ti.Vector([0.0, 0.0, 0.0])
         t_acc = ti.Vector([0.0, 0.0, 0.0])
         work = ti.Vector([0.0, 0.0])
+        deep, deep_k, deep_of = 0.0, -1, 0
         for k in range(self.row_start[i], self.row_start[i + 1]):
+            h = pairtable.get(self.pair_half_overlap, k)[0]
             f_acc += pairtable.get(self.pair_force, k)
             # (arm n) × F with the arm r − δ/2 of this ball
-            t_acc += (ri - pairtable.get(self.pair_half_overlap, k)[0]) * pairtable.get(self.pair_nxf, k)
+            t_acc += (ri - h) * pairtable.get(self.pair_nxf, k)
+            if h > deep:
+                deep, deep_k = h, k
             if ti.static(self.features.rolling):
                 t_acc += pairtable.get(self.pair_mr, k)
             if ti.static(self.features.energy):
                 work += pairtable.get(self.pair_work, k)   # each pair's work is booked to its ball i
         for q in range(self.trow_start[i], self.trow_start[i + 1]):
             k = self.tpairs[q]
+            h = pairtable.get(self.pair_half_overlap, k)[0]
             f_acc -= pairtable.get(self.pair_force, k)
-            t_acc += (ri - pairtable.get(self.pair_half_overlap, k)[0]) * pairtable.get(self.pair_nxf, k)
+            t_acc += (ri - h) * pairtable.get(self.pair_nxf, k)
+            if h > deep:
+                deep, deep_k, deep_of = h, k, 1
             if ti.static(self.features.rolling):
                 t_acc -= pairtable.get(self.pair_mr, k)
         if ti.static(self.features.energy):
             self.energy_acc[i][E_DAMPING] += work[0]
             self.energy_acc[i][E_FRICTION] += work[1]
         if ti.static(self.features.walls):
-            f_w, t_w = self._wall_contacts_of(i, dt)
+            f_w, t_w, half_w, k_w = self._wall_contacts_of(i, dt)
             f_acc += f_w
             t_acc += t_w
-        return f_acc, t_acc
+            if half_w > deep:
+                deep, deep_k, deep_of = half_w, k_w, 2
+        return f_acc, t_acc, deep, deep_k, deep_of
+
+    @ti.func
+    def _note_peaks(self, i, deep, deep_k, deep_of, travel2):
+        """Raise ball i's health peaks (``state.allocate``: ``peak``) with its deepest
+        contact (half overlap ``deep`` (m) in entry ``deep_k`` of table ``deep_of``, from
+        ``_ball_side``) and the square of its displacement this step (m²). A few flops and
+        a load per ball; it stores, and looks its partner up, only when a peak grows."""
+        p = self.peak[i]
+        ri = self.radius[i]
+        grew = False
+        if 2.0 * deep > p[0] * ri:
+            p[0] = 2.0 * deep / ri
+            other = 0
+            if deep_of == 0:
+                other = self.ball_id[self.nbr[deep_k]]
+            elif deep_of == 1:
+                other = self.ball_id[self.pair_ball[deep_k]]
+            else:
+                other = -1 - self.went_wall[deep_k]
+            p[2] = ti.cast(other, self.real)
+            grew = True
+        if travel2 > p[1] * ri * ri:
+            p[1] = travel2 / (ri * ri)
+            grew = True
+        if grew:
+            self.peak[i] = p
 
     @ti.func
     def _gather_ball_sides(self, dt):
         ti.loop_config(serialize=self.serial)
         for i in range(self.n_balls):
-            f_acc, t_acc = self._ball_side(i, dt)
+            f_acc, t_acc, deep, deep_k, deep_of = self._ball_side(i, dt)
             self.force[i] = self.force[i] + f_acc
             self.torque[i] = self.torque[i] + t_acc
+            self._note_peaks(i, deep, deep_k, deep_of, 0.0)
 
     @ti.func
     def wall_geometry(self, i, g):
@@ -229,17 +267,21 @@ class ForceKernels:
 
     @ti.func
     def _wall_contacts_of(self, i, dt):
-        """Contacts of ball i with walls: force (N) and torque (N·m) on i. The walls' totals
-        are summed from the entries when read (``compute_wall_totals``)."""
+        """Contacts of ball i with walls: force (N) and torque (N·m) on i, half the deepest
+        overlap (m) and its entry. The walls' totals are summed from the entries when read
+        (``compute_wall_totals``)."""
         ri = self.radius[i]
         wi = self.omega[i]
         f_acc = ti.Vector([0.0, 0.0, 0.0])
         t_acc = ti.Vector([0.0, 0.0, 0.0])
+        deep, deep_k = 0.0, -1
         for k in range(self.wrow_start[i], self.wrow_start[i + 1]):
             g = self.went_wall[k]
             delta, n, v_wall, mat = self.wall_geometry(i, g)
             zero = ti.Vector([0.0, 0.0, 0.0])
             if delta > 0.0:
+                if 0.5 * delta > deep:
+                    deep, deep_k = 0.5 * delta, k
                 arm = ri - 0.5 * delta
                 v_rel = self.vel[i] + wi.cross(arm * n) - v_wall
                 v_damp = v_rel
@@ -271,7 +313,7 @@ class ForceKernels:
                 self.went_force[k] = zero
                 if ti.static(self.features.rolling):
                     self.went_mr[k] = zero
-        return f_acc, t_acc
+        return f_acc, t_acc, deep, deep_k
 
     @ti.func
     def _strain(self, law, r_eff, delta, xi, mr):

@@ -100,10 +100,12 @@ class IntegratorKernels:
         for i in range(self.n_balls):
             # the ball's contacts (its sides of its pairs, its wall contacts) join its force
             # here, in the same pass as its kick (no separate loop over the balls)
-            f_j, t_j = self._ball_side(i, dt)
+            f_j, t_j, deep, deep_k, deep_of = self._ball_side(i, dt)
             F = self.force[i] + f_j
             T = self.torque[i] + t_j
             x = self.pos[i]
+            # its velocity this step (m/s), for the health check's displacement per step
+            v_end = self.vel[i]
             if self._is_free(i):
                 v = self.vel[i]
                 w = self.omega[i]
@@ -117,6 +119,7 @@ class IntegratorKernels:
                         self.energy_acc[i][E_LOCAL] += -(Fd.dot(v) + Td.dot(w)) * dt
                 v = v + 0.5 * dt * F * self.inv_mass[i]
                 w = w + 0.5 * dt * T * self.inv_inertia[i]
+                v_end = v
                 fused = False
                 if ti.static(not self.features.clumps):
                     if fuse:
@@ -130,6 +133,7 @@ class IntegratorKernels:
             else:
                 self.force[i] = F
                 self.torque[i] = T
+            self._note_peaks(i, deep, deep_k, deep_of, v_end.norm_sqr() * dt * dt)
             if (x - self.ref_pos[i]).norm_sqr() > thr2:
                 # a plain store of the same value by any thread, rarely taken: no atomic
                 # on one shared address per ball, which two threads fight over

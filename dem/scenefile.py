@@ -45,6 +45,8 @@ SIM = {
     "skin": Key("float", None, "m", "Verlet-list skin (default 0.2 × mean ball radius)"),
     "energy": Key("bool", False, "-", "track energies (switched on by any energy:* recorder)"),
     "check_every": Key("int", 200, "-", "steps between health checks (NaN, overlap, energy)"),
+    "max_overlap_ratio": Key("float", 0.5, "-", "health limit on an overlap over the ball radius, and on a "
+                             "ball's travel in one step over its radius; a scene starting above it is refused"),
     "body_forces": Key("bool", False, "-", "compile in body forces for the Python API (on when a ball has one)"),
     "threads": Key("str", "auto", "-", "kernel loops on all CPU threads or one (auto: all from 15 000 balls)",
                    ("auto", "parallel", "serial")),
@@ -403,7 +405,8 @@ def build(config: dict, base_dir: str = ".") -> Scene:
     settings = Settings(dt=sim["dt"], safety=sim["safety"], gravity=tuple(sim["gravity"]),
                         local_damping=sim["local_damping"], precision=sim["precision"], arch=sim["arch"],
                         deterministic=sim["deterministic"], skin=sim["skin"], energy=sim["energy"],
-                        check_every=sim["check_every"], body_forces=sim["body_forces"],
+                        check_every=sim["check_every"], max_overlap_ratio=sim["max_overlap_ratio"],
+                        body_forces=sim["body_forces"],
                         parallel={"auto": None, "parallel": True, "serial": False}[sim["threads"]])
     settings.validate()
     regions = {}

@@ -39,7 +39,11 @@ class Settings:
     deterministic: one CPU thread, bit-identical reruns and resumes.
     skin: Verlet-list skin (m); None → 0.2 × the mean ball radius.
     energy: track the energy terms (needed by energy:* recorders).
-    check_every: steps between health checks (non-finite state, runaway overlap and energy).
+    check_every: steps between health checks (non-finite state, runaway overlap and energy);
+        each check also sees the largest overlap and displacement of the steps since the last.
+    max_overlap_ratio: health limit (-) on a contact's overlap over the smaller ball's radius
+        and on a ball's displacement in one step over its radius (|v|·dt / r): a run stops
+        with NumericalError above it, and a scene that starts above it is refused.
     body_forces: compile in per-ball body forces so ``set_body_force`` can be used (they are
         on anyway when a ball was given a force).
     parallel: run the kernels' loops on all threads (True) or one (False); None: parallel
@@ -60,6 +64,7 @@ class Settings:
     skin: float | None = None
     energy: bool = False
     check_every: int = 200
+    max_overlap_ratio: float = 0.5
     body_forces: bool = False
     parallel: bool | None = None
     grid_levels: int | None = None
@@ -90,6 +95,9 @@ class Settings:
             raise ConfigError("simulation.grid_levels", self.grid_levels, "must be an integer from 1 to 16")
         if int(self.check_every) < 1:
             raise ConfigError("simulation.check_every", self.check_every, "must be an integer ≥ 1")
+        if not (0.0 < float(self.max_overlap_ratio) < math.inf):
+            raise ConfigError("simulation.max_overlap_ratio", self.max_overlap_ratio,
+                              "must be a number > 0 (fraction of a ball radius)")
 
 
 class Simulation:
@@ -130,6 +138,10 @@ class Simulation:
                                   f"exceeds the critical time step {self.critical_dt:.4g} s; use a smaller step or \"auto\"")
         if not math.isfinite(self.dt):
             self.dt = 1e-4 if s.dt == "auto" else self.dt
+        # the first force pass noted the starting overlaps: refuse a scene that begins as
+        # a blow-up (it would fly apart within a few steps, long before the first check)
+        self._checked = 0
+        self._check_peaks()
         self._energy0 = None
         self._reads: dict = {}
         self._inside = None
@@ -274,9 +286,7 @@ class Simulation:
                    if not np.all(np.isfinite(getattr(e, k).to_numpy()))]
             if bad:
                 self._fail(f"a bond has a non-finite state ({', '.join(bad)})")
-        st = self.engine.contact_stats()
-        if st["max_overlap_ratio"] > 0.5:
-            self._fail(f"overlap reached {st['max_overlap_ratio']:.2f} of a ball radius", worst_contact=True)
+        self._check_peaks()
         if self.model.features.energy:
             en = self.energies()
             scale = (abs(en["kinetic"]) + abs(en["strain"]) + abs(en["body"]) + abs(en["boundary"])
@@ -285,6 +295,37 @@ class Simulation:
             if abs(en["total"]) > 0.5 * scale and abs(en["total"]) > 1e-12:
                 self._fail(f"energy balance broken: error {en['total']:.4g} J of {scale:.4g} J moved",
                            worst_contact=True)
+
+    def _check_peaks(self) -> None:
+        """Raise ``NumericalError`` when, since the last check (or at the start), a contact
+        overlapped by more than ``max_overlap_ratio`` of the ball's radius or a ball moved
+        more than that fraction of its radius in one step; then start the peaks afresh.
+
+        The displacement bound: a ball that moves |v|·dt in a step of dt ≤ the critical
+        step √(m*/k) meets any contact at a speed that overlaps it by v·√(m*/k) ≥ |v|·dt
+        (linear spring; Hertz: 1.4 × v √(m*/k) at the peak), so beyond the overlap limit
+        too, and the step no longer resolves the impact. A stable step moves a ball a
+        small fraction of that (a settled pour: below 1 % of its radius)."""
+        lim = float(self.settings.max_overlap_ratio)
+        pk = self.engine.peaks()
+        when = (f"in steps {self._checked}–{self.step_count}" if self.step_count > self._checked
+                else "before the first step" if self.step_count == 0 else f"at step {self.step_count}")
+        limit = f"limit: simulation.max_overlap_ratio = {lim:g}"
+        if len(pk["overlap_ratio"]):
+            i = int(np.argmax(pk["overlap_ratio"]))
+            if pk["overlap_ratio"][i] > lim:
+                j = int(pk["partner"][i])
+                other = f"ball {j}" if j >= 0 else f"wall {self.model.walls.names[-1 - j]}"
+                verb = "is" if self.step_count == 0 else "reached"
+                self._fail(f"overlap of ball {i} with {other} {verb} {pk['overlap_ratio'][i]:.2f} of its radius "
+                           f"{when} ({limit})")
+            i = int(np.argmax(pk["step_travel"]))
+            if pk["step_travel"][i] > lim:
+                speed = float(np.linalg.norm(self.engine.ball_arrays()["velocity"][i]))
+                self._fail(f"ball {i} moved {pk['step_travel'][i]:.2f} of its radius in one step {when}, now at "
+                           f"{speed:.4g} m/s ({limit}; a contact met at that speed overlaps beyond it)")
+        self.engine.reset_peaks()
+        self._checked = self.step_count
 
     def _fail(self, what: str, worst_contact: bool = False) -> None:
         msg = f"step {self.step_count} (t = {self.time:.6g} s, dt = {self.dt:.4g} s): {what}"

@@ -28,7 +28,7 @@ class Capacities:
 
 # fields saved in a snapshot: name -> (is per-pair table, count attribute)
 # vel_pred and omega_pred (viscous scenes) hold a first half kick taken before a rebuild
-_BALL_FIELDS = ["pos", "vel", "omega", "force", "torque", "ref_pos", "energy_acc", "vel_pred", "omega_pred"]
+_BALL_FIELDS = ["pos", "vel", "omega", "force", "torque", "ref_pos", "energy_acc", "vel_pred", "omega_pred", "peak"]
 _BALL_STATIC = ["radius", "mass", "inv_mass", "inv_inertia", "material", "ball_id", "slot_of", "body_force",
                 "ball_clump", "member_offset"]
 _CLUMP_FIELDS = ["clump_pos", "clump_vel", "clump_quat", "clump_L", "clump_omega", "clump_force", "clump_torque"]
@@ -81,6 +81,12 @@ def allocate(e, model, caps: Capacities, real, position_real=None) -> None:
     for name in ("force", "torque"):
         setattr(e, name, ti.Vector.field(3, real, n))
     e.ref_pos = ti.Vector.field(3, preal, n)
+    # the health check's per-ball peaks since it last looked (ForceKernels._note_peaks):
+    # 0 largest overlap / own radius of the ball's contacts, 1 largest (|v| dt / r)² of a
+    # step, 2 the partner of that overlap (scene ball ≥ 0, −1 − wall; exact integers in
+    # f32 up to 2²⁴ balls). Raised by the ball's own thread in the final kick, reset by
+    # the check (a store only when a peak grows, so no extra traffic in a quiet step)
+    e.peak = ti.Vector.field(3, real, n)
     # constant external body force per ball (N), only in scenes that use one
     e.body_force = ti.Vector.field(3, real, n if model.features.body_forces else 1)
     # rigid clumps: members are balls; each clump integrates its centroid and orientation.
