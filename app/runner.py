@@ -43,6 +43,8 @@ def progress_bar(total_label: str, quiet: bool):
         if bar["b"] is None:
             bar["b"] = tqdm(total=total, desc=total_label, unit="step", file=sys.stderr, mininterval=0.5,
                             dynamic_ncols=True)
+        if total != bar["b"].total:    # a duration's step count is re-estimated as dt changes
+            bar["b"].total = total
         bar["b"].update(done - bar["last"])
         bar["last"] = done
 

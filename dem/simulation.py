@@ -234,7 +234,9 @@ class Simulation:
                 e = self.engine
                 self._after_rebuild()
                 if t_end is not None:
-                    steps = k + 1 + max(0, int(math.ceil((t_end - self.time - dt) / self.dt - 1e-9)))
+                    # a fused pass took the next step's first half with dt_next already
+                    ahead = dt_next if fuse else 0.0
+                    steps = k + 1 + int(fuse) + max(0, int(math.ceil((t_end - self.time - dt - ahead) / self.dt - 1e-9)))
             kicked, dt_kicked = fuse, dt_next
             self.step_count += 1
             self.time += dt
@@ -249,7 +251,15 @@ class Simulation:
                 if callback(self):
                     break
             if progress is not None and (k % tick == 0 or last):
-                progress(min(k, steps), steps)
+                # a duration's step count is an estimate (dt may shrink): the last call
+                # says the run is complete
+                if last:
+                    progress(k, k)
+                else:
+                    progress(min(k, steps), steps)
+        if k and (not self.history.rows or self.history.rows[-1][0] != self.step_count):
+            # a row at the end of the run, so history.csv ends where the run does
+            self.history.take(self)
         self.wall_time += _time.perf_counter() - t0
 
     def _after_rebuild(self) -> None:
