@@ -1,7 +1,9 @@
 """History recorders (stable names, DESIGN.md contract 3) and the history table.
 
 Names:
-  ball:<i>:position|velocity|angular_velocity|force        (m, m/s, rad/s, N; x, y, z)
+  ball:<i>:position|velocity|angular_velocity|force|contact_force   (m, m/s, rad/s, N, N; x, y, z)
+      force: contacts, bonds, gravity, body force and local damping (what moves the ball);
+      contact_force: its contacts and bonds alone
   wall:<name|i>:force|moment|position|velocity             (N, N·m, m, m/s; x, y, z)
   clump:<k>:position|velocity|angular_velocity|orientation (m, m/s, rad/s; orientation w x y z)
   contacts:count|ball_count|wall_count|max_normal_force|max_overlap   (-, N, m)
@@ -28,7 +30,7 @@ ENERGIES = ("kinetic", "strain", "body", "boundary", "damping", "local_damping",
 BONDS = ("count", "intact", "broken", "broken_tension", "broken_shear")
 CONTACTS = ("count", "ball_count", "wall_count", "max_normal_force", "max_overlap")
 STRESS = ("xx", "yy", "zz", "xy", "yz", "xz")
-_BALL = ("position", "velocity", "angular_velocity", "force")
+_BALL = ("position", "velocity", "angular_velocity", "force", "contact_force")
 _WALL = ("force", "moment", "position", "velocity")
 _CLUMP = ("position", "velocity", "angular_velocity", "orientation")
 _MEASURE = ("porosity", "coordination_number", "stress")

@@ -356,6 +356,16 @@ class Simulation:
 
     # ---- readings ----------------------------------------------------------------------
     def ball_vector(self, i: int, what: str) -> np.ndarray:
+        """Position (m), velocity (m/s), angular velocity (rad/s), force (N) or contact force
+        (N) of scene ball ``i``. ``force`` is what its last kick used: contacts and bonds,
+        gravity and any body force, and the local-damping force (a clump member: its
+        contacts and bonds only, its clump carries the rest); ``contact_force`` is the sum
+        of its contacts' and bonds' forces alone, summed from them when read."""
+        if what == "contact_force":
+            c = self._read("contacts", self.engine.contacts)
+            f = c["force"]
+            on_j = c["j"] == i   # pairs list the force on ball i; its partner j takes −F
+            return f[c["i"] == i].sum(axis=0) - f[on_j].sum(axis=0) if len(f) else np.zeros(3)
         f = {"position": self.engine.pos, "velocity": self.engine.vel, "angular_velocity": self.engine.omega,
              "force": self.engine.force}[what]
         return np.array(f[self.engine.slot(i)], float)

@@ -1,7 +1,9 @@
-"""The end of a run: its last history row and its progress count."""
+"""The end of a run: its last history row, its progress count, and the contact-force
+recorder (a ball's contacts alone, without gravity, body force or damping)."""
 import csv
 import json
 
+import numpy as np
 import pytest
 
 from app.cli import main
@@ -63,3 +65,48 @@ def test_progress_ends_at_the_steps_taken_when_dt_shrinks():
     assert calls[-1] == (sim.step_count, sim.step_count)
     assert all(d <= t for d, t in calls)
     assert abs(sim.time - duration) <= 0.5 * sim.dt
+
+
+def _resting(alpha: float):
+    """A 10 mm glass ball settled on a floor under gravity (Hertz, e = 0.3, 0.1 s)."""
+    b = SceneBuilder()
+    b.add_material(Material("glass", youngs_modulus=5e7, restitution=0.3, friction=0.5))
+    b.add_ball(0.01, [0.0, 0.0, 0.0101])
+    b.add_plane([0, 0, 0], [0, 0, 1], name="floor")
+    sim = Simulation(b.finalize(), Settings(local_damping=alpha),
+                     record=["ball:0:force", "ball:0:contact_force"], every=50)
+    sim.run(duration=0.1)
+    return sim
+
+
+def test_contact_force_of_a_ball_resting_on_a_floor_is_its_weight():
+    """At rest the floor carries the ball: contact force m g upward (to 1e-6), and the
+    recorded force (contacts plus gravity, no damping here) is zero to the same tolerance;
+    at every row contact_force = force − m g (to round-off), through the bounces too."""
+    sim = _resting(0.0)
+    m = float(sim.model.mass[0])
+    weight = np.array([0.0, 0.0, 9.81 * m])
+    assert sim.ball_vector(0, "contact_force") == pytest.approx(weight, rel=1e-6, abs=1e-6 * weight[2])
+    assert np.abs(sim.ball_vector(0, "force")).max() < 1e-6 * weight[2]
+    h = sim.history
+    force = np.stack([h.column(f"ball:0:force:{c}") for c in "xyz"], axis=1)[1:]
+    contact = np.stack([h.column(f"ball:0:contact_force:{c}") for c in "xyz"], axis=1)[1:]
+    assert contact[:, 2].max() > 2 * weight[2]        # the rows include the bounces
+    assert contact == pytest.approx(force + weight, abs=1e-12 * contact[:, 2].max())
+
+
+def test_contact_force_leaves_out_local_damping():
+    """With local damping α = 0.7 the recorded force also holds the damping force
+    −α |F| sign(v) per component, F the contacts plus gravity: at every row its z part is
+    (1 ∓ α) times that of contact_force − m g (to round-off); the resting ball's contact
+    force is still m g (to 1e-6)."""
+    alpha = 0.7
+    sim = _resting(alpha)
+    m = float(sim.model.mass[0])
+    assert sim.ball_vector(0, "contact_force") == pytest.approx([0.0, 0.0, 9.81 * m], rel=1e-6, abs=1e-6 * 9.81 * m)
+    h = sim.history
+    force = np.abs(h.column("ball:0:force:z")[1:])
+    undamped = np.abs(h.column("ball:0:contact_force:z")[1:] - 9.81 * m)
+    tol = 1e-9 * undamped.max()
+    assert np.all(np.minimum(np.abs(force - (1 - alpha) * undamped), np.abs(force - (1 + alpha) * undamped)) < tol)
+    assert np.abs(force - undamped).max() > 0.5 * undamped.max()
