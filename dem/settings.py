@@ -35,7 +35,11 @@ class Settings:
     deterministic: one CPU thread, bit-identical reruns and resumes.
     skin: Verlet-list skin (m); None → 0.2 × the mean ball radius.
     energy: track the energy terms (needed by energy:* recorders).
-    check_every: steps between health checks (non-finite state, runaway overlap and energy).
+    check_every: steps between health checks (non-finite state, runaway overlap and energy);
+        each check also sees the largest overlap and displacement of the steps since the last.
+    max_overlap_ratio: health limit (-) on a contact's overlap over the smaller ball's radius
+        and on a ball's displacement in one step over its radius (|v|·dt / r): a run stops
+        with NumericalError above it, and a scene that starts above it is refused.
     body_forces: compile in per-ball body forces so ``set_body_force`` can be used (they are
         on anyway when a ball was given a force).
     parallel: run the kernels' loops on all threads (True) or one (False); None: parallel
@@ -56,6 +60,7 @@ class Settings:
     skin: float | None = None
     energy: bool = False
     check_every: int = 200
+    max_overlap_ratio: float = 0.5
     body_forces: bool = False
     parallel: bool | None = None
     grid_levels: int | None = None
@@ -86,3 +91,6 @@ class Settings:
             raise ConfigError("simulation.grid_levels", self.grid_levels, "must be an integer from 1 to 16")
         if int(self.check_every) < 1:
             raise ConfigError("simulation.check_every", self.check_every, "must be an integer ≥ 1")
+        if not (0.0 < float(self.max_overlap_ratio) < math.inf):
+            raise ConfigError("simulation.max_overlap_ratio", self.max_overlap_ratio,
+                              "must be a number > 0 (fraction of a ball radius)")

@@ -66,6 +66,10 @@ class Simulation:
                                   f"exceeds the critical time step {self.critical_dt:.4g} s; use a smaller step or \"auto\"")
         if not math.isfinite(self.dt):
             self.dt = 1e-4 if s.dt == "auto" else self.dt
+        # the first force pass noted the starting overlaps: refuse a scene that begins as
+        # a blow-up (it would fly apart within a few steps, long before the first check)
+        self._checked = 0
+        self._check_peaks()
         self._energy0 = None
         self._reads: dict = {}
         self._inside = None
@@ -168,7 +172,9 @@ class Simulation:
                 e = self.engine
                 self._after_rebuild()
                 if t_end is not None:
-                    steps = k + 1 + max(0, int(math.ceil((t_end - self.time - dt) / self.dt - 1e-9)))
+                    # a fused pass took the next step's first half with dt_next already
+                    ahead = dt_next if fuse else 0.0
+                    steps = k + 1 + int(fuse) + max(0, int(math.ceil((t_end - self.time - dt - ahead) / self.dt - 1e-9)))
             kicked, dt_kicked = fuse, dt_next
             self.step_count += 1
             self.time += dt
@@ -187,7 +193,15 @@ class Simulation:
                 if callback(self):
                     break
             if progress is not None and (k % tick == 0 or last):
-                progress(min(k, steps), steps)
+                # a duration's step count is an estimate (dt may shrink): the last call
+                # says the run is complete
+                if last:
+                    progress(k, k)
+                else:
+                    progress(min(k, steps), steps)
+        if k and (not self.history.rows or self.history.rows[-1][0] != self.step_count):
+            # a row at the end of the run, so history.csv ends where the run does
+            self.history.take(self)
         self.wall_time += _time.perf_counter() - t0
 
     def _after_rebuild(self) -> None:
@@ -224,9 +238,7 @@ class Simulation:
                    if not np.all(np.isfinite(getattr(e, k).to_numpy()))]
             if bad:
                 self._fail(f"a bond has a non-finite state ({', '.join(bad)})")
-        st = self.engine.contact_stats()
-        if st["max_overlap_ratio"] > 0.5:
-            self._fail(f"overlap reached {st['max_overlap_ratio']:.2f} of a ball radius", worst_contact=True)
+        self._check_peaks()
         if self.model.features.energy:
             en = self.energies()
             scale = (abs(en["kinetic"]) + abs(en["strain"]) + abs(en["body"]) + abs(en["boundary"])
@@ -235,6 +247,37 @@ class Simulation:
             if abs(en["total"]) > 0.5 * scale and abs(en["total"]) > 1e-12:
                 self._fail(f"energy balance broken: error {en['total']:.4g} J of {scale:.4g} J moved",
                            worst_contact=True)
+
+    def _check_peaks(self) -> None:
+        """Raise ``NumericalError`` when, since the last check (or at the start), a contact
+        overlapped by more than ``max_overlap_ratio`` of the ball's radius or a ball moved
+        more than that fraction of its radius in one step; then start the peaks afresh.
+
+        The displacement bound: a ball that moves |v|·dt in a step of dt ≤ the critical
+        step √(m*/k) meets any contact at a speed that overlaps it by v·√(m*/k) ≥ |v|·dt
+        (linear spring; Hertz: 1.4 × v √(m*/k) at the peak), so beyond the overlap limit
+        too, and the step no longer resolves the impact. A stable step moves a ball a
+        small fraction of that (a settled pour: below 1 % of its radius)."""
+        lim = float(self.settings.max_overlap_ratio)
+        pk = self.engine.peaks()
+        when = (f"in steps {self._checked}–{self.step_count}" if self.step_count > self._checked
+                else "before the first step" if self.step_count == 0 else f"at step {self.step_count}")
+        limit = f"limit: simulation.max_overlap_ratio = {lim:g}"
+        if len(pk["overlap_ratio"]):
+            i = int(np.argmax(pk["overlap_ratio"]))
+            if pk["overlap_ratio"][i] > lim:
+                j = int(pk["partner"][i])
+                other = f"ball {j}" if j >= 0 else f"wall {self.model.walls.names[-1 - j]}"
+                verb = "is" if self.step_count == 0 else "reached"
+                self._fail(f"overlap of ball {i} with {other} {verb} {pk['overlap_ratio'][i]:.2f} of its radius "
+                           f"{when} ({limit})")
+            i = int(np.argmax(pk["step_travel"]))
+            if pk["step_travel"][i] > lim:
+                speed = float(np.linalg.norm(self.engine.ball_arrays()["velocity"][i]))
+                self._fail(f"ball {i} moved {pk['step_travel'][i]:.2f} of its radius in one step {when}, now at "
+                           f"{speed:.4g} m/s ({limit}; a contact met at that speed overlaps beyond it)")
+        self.engine.reset_peaks()
+        self._checked = self.step_count
 
     def _fail(self, what: str, worst_contact: bool = False) -> None:
         msg = f"step {self.step_count} (t = {self.time:.6g} s, dt = {self.dt:.4g} s): {what}"
@@ -255,6 +298,16 @@ class Simulation:
 
     # ---- readings ----------------------------------------------------------------------
     def ball_vector(self, i: int, what: str) -> np.ndarray:
+        """Position (m), velocity (m/s), angular velocity (rad/s), force (N) or contact force
+        (N) of scene ball ``i``. ``force`` is what its last kick used: contacts and bonds,
+        gravity and any body force, and the local-damping force (a clump member: its
+        contacts and bonds only, its clump carries the rest); ``contact_force`` is the sum
+        of its contacts' and bonds' forces alone, summed from them when read."""
+        if what == "contact_force":
+            c = self._read("contacts", self.engine.contacts)
+            f = c["force"]
+            on_j = c["j"] == i   # pairs list the force on ball i; its partner j takes −F
+            return f[c["i"] == i].sum(axis=0) - f[on_j].sum(axis=0) if len(f) else np.zeros(3)
         f = {"position": self.engine.pos, "velocity": self.engine.vel, "angular_velocity": self.engine.omega,
              "force": self.engine.force}[what]
         return np.array(f[self.engine.slot(i)], float)
