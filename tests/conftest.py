@@ -14,6 +14,9 @@ if _worker and "TI_OFFLINE_CACHE_FILE_PATH" not in os.environ:
     os.environ["TI_OFFLINE_CACHE_FILE_PATH"] = os.path.join(
         os.path.expanduser("~"), ".cache", "taichi", f"ticache-tests-{_worker}")
 
+# as the command line does (dem/__init__.py): no version banner in the test run's output
+os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
+
 with warnings.catch_warnings():
     warnings.simplefilter("ignore", DeprecationWarning)
     import taichi  # noqa: F401  (import once, outside the warnings-as-errors filter)
