@@ -24,11 +24,31 @@ REQUIRED = object()
 
 @dataclass
 class Key:
-    kind: str          # "float", "int", "bool", "str", "vec3", "list[str]", "dt", "float|inf", "pair"
+    """One config key: kind, default (or REQUIRED), unit, doc, allowed choices, and for
+    numbers an allowed range ``min``/``max`` (inclusive; ``min_open``: strictly above ``min``).
+    Scene-file sections and protocols (``protocols.base``) declare their keys with it."""
+    kind: str          # "float", "int", "bool", "str", "vec3", "list[str]", "list[float]", "dt", "float|inf", "pair"
     default: object
     unit: str
     doc: str
     choices: tuple = ()
+    min: float | None = None
+    max: float | None = None
+    min_open: bool = False
+
+    def allowed(self) -> str:
+        """The allowed range as text, e.g. "> 0 and ≤ 1 (m/s)" ("" when unbounded)."""
+        parts = []
+        if self.min is not None:
+            parts.append(f"{'>' if self.min_open else '≥'} {self.min:g}")
+        if self.max is not None:
+            parts.append(f"≤ {self.max:g}")
+        return " and ".join(parts) + (f" ({self.unit})" if parts and self.unit != "-" else "")
+
+    def in_range(self, value: float) -> bool:
+        if self.min is not None and not (value > self.min if self.min_open else value >= self.min):
+            return False
+        return self.max is None or value <= self.max
 
 
 SIM = {
@@ -188,6 +208,16 @@ SECTIONS = {"simulation": (SIM, False), "materials": (MATERIAL, True), "pairs": 
 
 
 def _coerce(k: Key, value, where: str):
+    """``value`` checked against ``k`` (kind, choices, range); a ConfigError names ``where``."""
+    out = _coerce_kind(k, value, where)
+    if (k.min is not None or k.max is not None) and out is not None:
+        for v in (out if isinstance(out, list) else [out]):
+            if isinstance(v, (int, float)) and not k.in_range(v):
+                raise ConfigError(where, value, "must be " + k.allowed())
+    return out
+
+
+def _coerce_kind(k: Key, value, where: str):
     def fail(what):
         raise ConfigError(where, value, what)
     if value is None:
@@ -235,6 +265,11 @@ def _coerce(k: Key, value, where: str):
         if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
             fail("must be a list of strings")
         return list(value)
+    if k.kind == "list[float]":
+        if (not isinstance(value, list) or not value
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)):
+            fail(f"must be a non-empty list of finite numbers ({k.unit})")
+        return [float(v) for v in value]
     if k.kind == "list[pair_int]":
         if (not isinstance(value, list) or not all(isinstance(p, list) and len(p) == 2 and all(
                 isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in p) for p in value)):
@@ -247,7 +282,9 @@ def _coerce(k: Key, value, where: str):
     raise AssertionError(k.kind)
 
 
-def _table(schema: dict, data, where: str) -> dict:
+def validate_table(schema: dict, data, where: str) -> dict:
+    """``data`` (a TOML table) checked against ``schema`` (key → Key), defaults filled in;
+    unknown keys and bad values are ConfigErrors naming ``where.key``."""
     if not isinstance(data, dict):
         raise ConfigError(where, data, "must be a table")
     for key in data:
@@ -277,7 +314,7 @@ def resolve(raw: dict) -> dict:
             items = raw.get(sec, [])
             if not isinstance(items, list):
                 raise ConfigError(sec, "…", f"must be an array of tables ([[{sec}]])")
-            out[sec] = [_table(schema, t, f"{sec}[{i}]") for i, t in enumerate(items)]
+            out[sec] = [validate_table(schema, t, f"{sec}[{i}]") for i, t in enumerate(items)]
             if sec == "materials":
                 # keep the resolved config to the keys of each chosen model: a Hertz material
                 # filled with a spring stiffness would show a value nothing reads (keys the
@@ -287,7 +324,7 @@ def resolve(raw: dict) -> dict:
                         if key not in given:
                             del t[key]
         else:
-            out[sec] = _table(schema, raw.get(sec, {}), sec)
+            out[sec] = validate_table(schema, raw.get(sec, {}), sec)
     sim = out["simulation"]
     if (sim["duration"] is None) == (sim["steps"] is None):
         raise ConfigError("simulation.duration", sim["duration"], "give exactly one of duration (s) or steps")
@@ -459,21 +496,30 @@ def load(path: str) -> Scene:
     return scene
 
 
+def key_lines(schema: dict) -> list[str]:
+    """One line per key: name, [unit], doc, choices or range, default."""
+    lines = []
+    for key, k in schema.items():
+        ch = (" one of " + "/".join(k.choices)) if k.choices else ""
+        if k.allowed():
+            ch += " " + k.allowed().split(" (")[0]
+        if k.default is REQUIRED:
+            tail = " (required)"
+        elif k.default is None:
+            # a key without a fixed default may say in its doc what it falls back to
+            tail = "" if "default" in k.doc else " (default: none)"
+        else:
+            tail = f" (default: {k.default!r})"
+        lines.append(f"  {key:<18} [{k.unit}] {k.doc}{ch}{tail}")
+    return lines
+
+
 def reference() -> str:
     """Text reference of every key with its default and unit (for ``mastic run --help``)."""
     lines = ["Scene file keys (TOML, SI units):", ""]
     for sec, (schema, is_array) in SECTIONS.items():
         lines.append(f"[[{sec}]]" if is_array else f"[{sec}]")
-        for key, k in schema.items():
-            ch = (" one of " + "/".join(k.choices)) if k.choices else ""
-            if k.default is REQUIRED:
-                tail = " (required)"
-            elif k.default is None:
-                # a key without a fixed default may say in its doc what it falls back to
-                tail = "" if "default" in k.doc else " (default: none)"
-            else:
-                tail = f" (default: {k.default!r})"
-            lines.append(f"  {key:<18} [{k.unit}] {k.doc}{ch}{tail}")
+        lines.extend(key_lines(schema))
         lines.append("")
     from . import history
     lines.append("Recorders ([history] record):")
