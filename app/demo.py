@@ -14,8 +14,8 @@ import numpy as np
 from dem import scenefile
 from dem.measure import Region
 from dem.simulation import Simulation
-from .rundir import RunDirectory
-from .runner import progress_bar, summary, _toml_ready
+from dem.rundir import RunDirectory, summary, toml_ready
+from .runner import progress_bar
 
 RMIN, RMAX = 0.002, 0.003   # m
 BED_HEIGHT = 16 * RMAX      # m, the mould is sized so the settled bed is about this deep
@@ -82,7 +82,7 @@ def run_demo(out: str, count: int = 2000, duration: float = 0.5, overwrite: bool
                       "mould_diameter": 2 * float(sim.model.walls.cyl_radius[0]),
                       "kinetic_energy": sim.energies()["kinetic"]}
         import tomli_w
-        rd.write_text("config.toml", tomli_w.dumps(_toml_ready(config)))
+        rd.write_text("config.toml", tomli_w.dumps(toml_ready(config)))
         rd.write_text("history.csv", sim.history.to_csv())
         rd.write_json("result.json", res)
         sim.save_checkpoint(rd.path("checkpoint.npz"))

@@ -2,33 +2,12 @@
 from __future__ import annotations
 
 import math
-import platform
 import sys
 
-import numpy as np
 import tomli_w
 
+from dem.rundir import RunDirectory, summary, toml_ready
 from dem.scenefile import Scene
-from .rundir import RunDirectory
-
-
-def versions() -> dict:
-    import taichi
-    from importlib import metadata
-    try:
-        mastic = metadata.version("mastic")
-    except metadata.PackageNotFoundError:
-        mastic = "0.1.0+src"
-    return {"mastic": mastic, "taichi": taichi.__version__, "numpy": np.__version__,
-            "python": platform.python_version()}
-
-
-def _toml_ready(x):
-    if isinstance(x, dict):
-        return {k: _toml_ready(v) for k, v in x.items() if v is not None}
-    if isinstance(x, list):
-        return [_toml_ready(v) for v in x]
-    return x
 
 
 def progress_bar(total_label: str, quiet: bool):
@@ -51,23 +30,6 @@ def progress_bar(total_label: str, quiet: bool):
     return update, close
 
 
-def summary(sim: Simulation, extra: dict | None = None) -> dict:
-    """The result.json contents of a finished simulation."""
-    n = sim.model.n_balls
-    res = {"steps": sim.step_count, "simulated_time": sim.time, "wall_time": sim.wall_time, "dt": sim.dt,
-           "critical_dt": sim.critical_dt,
-           "particle_steps_per_second": (n * sim.step_count / sim.wall_time) if sim.wall_time > 0 else math.nan,
-           "balls": n, "walls": sim.model.walls.count, "rebuilds": sim.engine.rebuilds,
-           "backend": sim.backend, "precision": sim.settings.precision, "versions": versions(),
-           "final": sim.history.final(), "contacts": sim.contact_figures()}
-    if sim.model.features.energy:
-        res["energies"] = sim.energies()
-    res["measurements"] = {name: sim.measure(name) for name in sim.regions}
-    if extra:
-        res.update(extra)
-    return res
-
-
 def run_scene(scene: Scene, out: str, overwrite: bool = False, quiet: bool = False, resume: str | None = None,
               label: str = "mastic run") -> dict:
     """Run ``scene`` and write its run directory; returns the result summary. The folder of
@@ -88,7 +50,7 @@ def run_scene(scene: Scene, out: str, overwrite: bool = False, quiet: bool = Fal
         finally:
             close()
         res = summary(sim)
-        rd.write_text("config.toml", tomli_w.dumps(_toml_ready(scene.config)))
+        rd.write_text("config.toml", tomli_w.dumps(toml_ready(scene.config)))
         rd.write_text("history.csv", sim.history.to_csv())
         rd.write_json("result.json", res)
         if scene.checkpoint:

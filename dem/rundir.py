@@ -1,7 +1,7 @@
 """Run directories (DESIGN.md contract 2), written atomically and never over anyone's files.
 
 Files go to a hidden temporary folder beside the target; ``commit()`` marks it with
-``status.json`` (app/runstatus.py) and swaps it into place, so a failed or interrupted run
+``status.json`` (dem/runstatus.py) and swaps it into place, so a failed or interrupted run
 leaves no partial directory behind and a failed rerun leaves the earlier results intact.
 An existing folder is replaced only with ``overwrite`` and only when it is a Mastic run
 directory holding nothing but run files; the current directory, its parents, the folder of
@@ -19,9 +19,8 @@ from typing import Iterable
 
 import numpy as np
 
-from dem import atomic
-from dem.errors import ConfigError
-from . import runstatus
+from . import atomic, runstatus
+from .errors import ConfigError
 
 
 class Terminated(BaseException):
@@ -141,7 +140,12 @@ class RunDirectory:
 
     def commit(self, **status) -> str:
         """Mark the run complete (status.json with ``status`` fields) and swap it into place;
-        the target is checked again, as files may have arrived there during the run."""
+        the target is checked again, as files may have arrived there during the run. Files
+        beyond ``runstatus.RUN_FILES`` (plots, further tables) are listed in status.json's
+        ``files``, so that a later ``overwrite`` knows them as this run's own."""
+        extra = sorted(n for n in os.listdir(self.tmp) if n not in runstatus.RUN_FILES)
+        if extra:
+            status.setdefault("files", extra)
         runstatus.write(self.tmp, "complete", **status)
         check_target(self.out, self.overwrite, self.protect, self.given)
         with _signals_held():
@@ -170,6 +174,48 @@ class RunDirectory:
     def __exit__(self, *exc):
         self.discard()
         return False
+
+
+def versions() -> dict:
+    """Versions of Mastic, Taichi, numpy and Python for result.json (imports Taichi)."""
+    import platform
+    from importlib import metadata
+    import taichi
+    try:
+        mastic = metadata.version("mastic")
+    except metadata.PackageNotFoundError:
+        mastic = "0.1.0+src"
+    return {"mastic": mastic, "taichi": taichi.__version__, "numpy": np.__version__,
+            "python": platform.python_version()}
+
+
+def toml_ready(x):
+    """A copy of a resolved config that TOML can hold: None values (no default) are left out."""
+    if isinstance(x, dict):
+        return {k: toml_ready(v) for k, v in x.items() if v is not None}
+    if isinstance(x, (list, tuple)):
+        return [toml_ready(v) for v in x]
+    return x
+
+
+def summary(sim, extra: dict | None = None) -> dict:
+    """The engine's figures of a finished simulation for result.json: steps, simulated and
+    wall time (s), dt (s), particle-steps per second, counts, versions, final recorder values,
+    contact figures, energies (J) when tracked and the measurement regions."""
+    import math
+    n = sim.model.n_balls
+    res = {"steps": sim.step_count, "simulated_time": sim.time, "wall_time": sim.wall_time, "dt": sim.dt,
+           "critical_dt": sim.critical_dt,
+           "particle_steps_per_second": (n * sim.step_count / sim.wall_time) if sim.wall_time > 0 else math.nan,
+           "balls": n, "walls": sim.model.walls.count, "rebuilds": sim.engine.rebuilds,
+           "backend": sim.backend, "precision": sim.settings.precision, "versions": versions(),
+           "final": sim.history.final(), "contacts": sim.contact_figures()}
+    if sim.model.features.energy:
+        res["energies"] = sim.energies()
+    res["measurements"] = {name: sim.measure(name) for name in sim.regions}
+    if extra:
+        res.update(extra)
+    return res
 
 
 def _plain(x):

@@ -6,7 +6,8 @@ Every run directory holds a small ``status.json``::
      "updated": "2025-01-01T12:00:00Z"}
 
 ``--overwrite`` replaces a folder only when this marker is there and every entry in it is
-a file a run writes (``RUN_FILES``); anything else is somebody's data and is never removed.
+a file a run writes (``RUN_FILES``, or a file the marker's ``files`` list names: a
+protocol's plots and tables); anything else is somebody's data and is never removed.
 The ``status`` field has room for the states of a run in progress (running, interrupted,
 failed, with the last checkpoint) that later versions add; readers accept any state.
 """
@@ -16,7 +17,7 @@ import json
 import os
 import time
 
-from dem import atomic
+from . import atomic
 
 FORMAT = "mastic-run"
 VERSION = 1
@@ -55,8 +56,11 @@ def read(folder: str) -> dict | None:
 
 def foreign_entries(folder: str) -> list[str]:
     """Sorted names in ``folder`` that a run does not write (sub-folders and links included)."""
+    status = read(folder) or {}
+    listed = status.get("files", [])
+    own = RUN_FILES | {n for n in listed if isinstance(n, str)} if isinstance(listed, list) else RUN_FILES
     out = []
     for entry in os.scandir(folder):
-        if entry.name not in RUN_FILES or not entry.is_file(follow_symlinks=False):
+        if entry.name not in own or not entry.is_file(follow_symlinks=False):
             out.append(entry.name)
     return sorted(out)

@@ -64,8 +64,10 @@ def test_shape_params_json_never_imports_taichi_or_the_engine():
     rows = json.loads(res["stdout"])      # the JSON asked for, alone on stdout
     assert rows and rows[0]["file"].endswith("polyhedron_20v_d10mm.stl")
     assert res["taichi"] == []
-    # nor the scene schema: only the Taichi-free error and atomic-write helpers of dem/
-    assert [m for m in res["modules"] if m.startswith("dem")] == ["dem", "dem.atomic", "dem.errors"]
+    # nor the scene schema: only the Taichi-free error, atomic-write and run-directory helpers
+    # of dem/ (the run directory's SIGTERM guard wraps every command)
+    assert [m for m in res["modules"] if m.startswith("dem")] == ["dem", "dem.atomic", "dem.errors", "dem.rundir",
+                                                                  "dem.runstatus"]
 
 
 def test_bad_scene_file_fails_before_taichi(tmp_path):
