@@ -1,28 +1,33 @@
-"""Run protocols: what the viewer's run control starts, steps and plots.
+"""Run protocols for the viewer: what its run control starts, steps and plots.
 
-A protocol has editable main parameters (``params``, validated by ``configure``), builds a
-``Simulation`` (``build``), advances it (``advance``), says how far it has to go
-(``remaining_steps``, ``progress``) and which history curves to plot (``curves``). The
-built-in demo and any scene file are the two protocols here; the virtual tests (triaxial,
-penetration, pile) plug into the viewer by subclassing ``Protocol``.
+A viewer protocol is a ``protocols.base.Protocol`` (validated config, ``build()``, stop
+criteria, ``run()`` and a result that writes a run directory) with the adapters the run
+control needs: its config keys as editable ``Param``s (``default_params``, ``params``,
+``configure``), how far it has to go (``remaining_steps``, ``progress``, from its stop
+criteria), ``advance`` and which history curves to plot (``curves``, ``extras``). The
+built-in demo and any scene file are the two protocols here; the virtual tests plug into
+the viewer by subclassing ``Protocol``. Protocols never import the viewer: it adapts them.
 
 Everything but ``params``/``configure`` runs on the simulation thread (it calls Taichi).
 """
 from __future__ import annotations
 
 import copy
-import math
+import dataclasses
 import os
 from dataclasses import dataclass
 
 from dem.errors import ConfigError
+from protocols import base
+from protocols.base import Key, SimTime, Steps
 
 from .snapshot import default_curves, read_extras
 
 
 @dataclass
 class Param:
-    """One editable parameter: name, value, unit, short doc, kind (float|int|bool) and range."""
+    """One editable parameter: name, value, unit, short doc, kind (float|int|bool), range
+    (inclusive) and the GUI's step; ``key()`` is the config key it declares."""
     name: str
     value: object
     unit: str = "-"
@@ -32,70 +37,48 @@ class Param:
     max: float | None = None
     step: float | None = None
 
-    def coerce(self, value, where: str):
-        if self.kind == "bool":
-            if not isinstance(value, bool):
-                raise ConfigError(where, value, "must be true or false")
-            return value
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(float(value)):
-            raise ConfigError(where, value, f"must be a finite number ({self.unit})")
-        if self.kind == "int":
-            if float(value) != int(value):
-                raise ConfigError(where, value, "must be an integer")
-            value = int(value)
-        else:
-            value = float(value)
-        if self.min is not None and value < self.min:
-            raise ConfigError(where, value, f"must be ≥ {self.min:g} ({self.unit})")
-        if self.max is not None and value > self.max:
-            raise ConfigError(where, value, f"must be ≤ {self.max:g} ({self.unit})")
-        return value
+    def key(self) -> Key:
+        return Key(self.kind, self.value, self.unit, self.doc, min=self.min, max=self.max)
 
 
-class Protocol:
-    """Base class of everything the viewer can run."""
+class Protocol(base.Protocol):
+    """Base class of everything the viewer can run: ``protocols.base.Protocol`` whose keys
+    are the ``Param``s of ``default_params()``."""
 
     name = "protocol"
 
     def __init__(self, **overrides):
-        self.params: list[Param] = self.default_params()
-        if overrides:
-            self.configure(overrides)
+        self._declared: list[Param] = self.default_params()
+        super().__init__(None, **overrides)
 
     # ---- parameters (any thread) ---------------------------------------------------------
     def default_params(self) -> list[Param]:
         return []
 
     @property
-    def config(self) -> dict:
-        return {p.name: p.value for p in self.params}
+    def keys(self) -> dict[str, Key]:
+        return {p.name: p.key() for p in self._declared}
 
-    def configure(self, values: dict) -> None:
-        """Set parameters by name; a ConfigError names an unknown key or a bad value."""
-        byname = {p.name: p for p in self.params}
-        new = {}
-        for k, v in values.items():
-            if k not in byname:
-                raise ConfigError(f"{self.name}.{k}", v, "unknown parameter; allowed: " + ", ".join(byname))
-            new[k] = byname[k].coerce(v, f"{self.name}.{k}")
-        for k, v in new.items():
-            byname[k].value = v
+    @property
+    def params(self) -> list[Param]:
+        """The parameters with their current values (what the GUI shows)."""
+        return [dataclasses.replace(p, value=self.config[p.name]) for p in self._declared]
+
+    def validate(self, raw: dict) -> dict:
+        # number widgets send floats: an integral float is a valid value of an int parameter
+        kinds = {p.name: p.kind for p in self._declared}
+        raw = {k: int(v) if kinds.get(k) == "int" and isinstance(v, float) and v.is_integer() else v
+               for k, v in raw.items()}
+        return super().validate(raw)
 
     # ---- running (simulation thread) -----------------------------------------------------
-    def build(self):
-        raise NotImplementedError
-
-    def remaining_steps(self, sim) -> int | None:
-        """Steps left (≥ 0), or None for a run that goes on until stopped."""
-        return None
-
     def progress(self, sim) -> float:
         """Fraction done, 0 … 1 (NaN when open-ended)."""
-        return float("nan")
-
-    def advance(self, sim, steps: int, callback=None, callback_every: int = 100) -> None:
-        """Advance ``sim`` by ``steps`` steps; ``callback(sim)`` returning True stops early."""
-        sim.run(steps=int(steps), callback=callback, callback_every=max(1, int(callback_every)))
+        left = self.remaining_steps(sim)
+        if left is None:
+            return float("nan")
+        total = sim.step_count + left
+        return 1.0 if total <= 0 else min(1.0, sim.step_count / total)
 
     def curves(self, sim) -> dict[str, list[str]]:
         """Plot title → history columns (the default groups every recorder)."""
@@ -105,31 +88,13 @@ class Protocol:
         """Clump templates/state and bonds for the viewer (see ``snapshot`` module)."""
         return read_extras(sim)
 
-    def describe(self) -> str:
-        return self.name
-
 
 class DurationProtocol(Protocol):
     """A protocol that runs for a simulated ``duration`` (s) or a number of ``steps``."""
 
-    def _target(self):
+    def stop_criteria(self):
         cfg = self.config
-        return cfg.get("duration"), cfg.get("steps")
-
-    def remaining_steps(self, sim) -> int:
-        duration, steps = self._target()
-        if steps is not None:
-            return max(0, int(steps) - sim.step_count)
-        left = float(duration) - sim.time
-        if left < 0.5 * sim.dt:
-            return 0
-        return max(1, int(math.ceil(left / sim.dt - 1e-9)))
-
-    def progress(self, sim) -> float:
-        duration, steps = self._target()
-        if steps is not None:
-            return min(1.0, sim.step_count / max(1, int(steps)))
-        return min(1.0, sim.time / float(duration)) if duration else 1.0
+        return [Steps(int(cfg["steps"]))] if cfg.get("steps") is not None else [SimTime(float(cfg["duration"]))]
 
 
 def _build_config(config: dict, base_dir: str = "."):
