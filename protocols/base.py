@@ -40,7 +40,7 @@ from dem.errors import ConfigError
 from dem.scenefile import REQUIRED, Key, key_lines, validate_table
 
 __all__ = ["Key", "REQUIRED", "Protocol", "ProtocolResult", "Table", "StopCriterion", "Steps", "SimTime",
-           "RecorderReaches", "When", "line_plot"]
+           "RecorderReaches", "When", "ContactsEnded", "line_plot"]
 
 
 # ---------------------------------------------------------------------------------------
@@ -146,6 +146,20 @@ class When(StopCriterion):
 
     def reached(self, sim) -> bool:
         return bool(self.fn(sim))
+
+
+class ContactsEnded(StopCriterion):
+    """Reached once contacts have happened and none is left (every impact has separated)."""
+    description = "all contacts ended"
+
+    def __init__(self):
+        self.touched = False
+
+    def reached(self, sim) -> bool:
+        if sim.contact_figures()["count"] > 0:
+            self.touched = True
+            return False
+        return self.touched
 
 
 def remaining_steps(sim, criteria: Iterable[StopCriterion]) -> int | None:

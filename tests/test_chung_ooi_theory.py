@@ -84,9 +84,10 @@ def test_hertz_matches_numerical_integration(case):
     a, b, R1, R2, v = HERTZ_CASES[case]
     m_a = co.MATERIALS[a]
     m_b = co.wall_material(m_a) if b is None else co.MATERIALS[b]
-    mass1 = float(co.sphere_mass(R1, m_a.rho))
-    mass2 = math.inf if math.isinf(R2) else float(co.sphere_mass(R2, m_b.rho))
-    h = co.hertz_normal(m_a.E, m_a.nu, m_b.E, m_b.nu, R1, R2, mass1, mass2, v)
+    mass1 = float(co.sphere_mass(R1, m_a.density))
+    mass2 = math.inf if math.isinf(R2) else float(co.sphere_mass(R2, m_b.density))
+    h = co.hertz_normal(m_a.youngs_modulus, m_a.poisson_ratio, m_b.youngs_modulus, m_b.poisson_ratio,
+                        R1, R2, mass1, mass2, v)
     t_end, d_max, f_max = _integrate_hertz(float(h["E_star"]), float(h["R_star"]), float(h["m_star"]), v)
     assert h["duration"] == pytest.approx(t_end, rel=1e-3)  # the brief's 0.1 %
     assert h["duration"] == pytest.approx(t_end, rel=1e-6)  # and in fact exact
@@ -105,26 +106,27 @@ def test_hertz_duration_coefficient_is_the_integral():
 
 def test_hertz_effective_quantities_and_limits():
     g = co.MATERIALS["glass"]
-    m = float(co.sphere_mass(0.01, g.rho))
-    two = co.hertz_normal(g.E, g.nu, g.E, g.nu, 0.01, 0.01, m, m, 20.0)
-    assert two["E_star"] == pytest.approx(g.E / (2 * (1 - g.nu ** 2)), rel=1e-14)
+    m = float(co.sphere_mass(0.01, g.density))
+    two = co.hertz_normal(g.youngs_modulus, g.poisson_ratio, g.youngs_modulus, g.poisson_ratio, 0.01, 0.01, m, m, 20.0)
+    assert two["E_star"] == pytest.approx(g.youngs_modulus / (2 * (1 - g.poisson_ratio ** 2)), rel=1e-14)
     assert two["R_star"] == pytest.approx(0.005, rel=1e-14)
     assert two["m_star"] == pytest.approx(m / 2, rel=1e-14)
-    plane = co.hertz_normal(g.E, g.nu, math.inf, 0.3, 0.01, math.inf, m, math.inf, 1.0)
-    assert plane["E_star"] == pytest.approx(g.E / (1 - g.nu ** 2), rel=1e-14)
+    plane = co.hertz_normal(g.youngs_modulus, g.poisson_ratio, math.inf, 0.3, 0.01, math.inf, m, math.inf, 1.0)
+    assert plane["E_star"] == pytest.approx(g.youngs_modulus / (1 - g.poisson_ratio ** 2), rel=1e-14)
     assert plane["R_star"] == pytest.approx(0.01, rel=1e-14)
     assert plane["m_star"] == pytest.approx(m, rel=1e-14)
     # a very large, stiff, heavy sphere tends to the rigid plane
-    big = co.hertz_normal(g.E, g.nu, 1e20, 0.3, 0.01, 1e6, m, 1e12, 1.0)
+    big = co.hertz_normal(g.youngs_modulus, g.poisson_ratio, 1e20, 0.3, 0.01, 1e6, m, 1e12, 1.0)
     for key in ("peak_overlap", "peak_force", "duration"):
         assert big[key] == pytest.approx(plane[key], rel=1e-6)
     # symmetric in the two bodies
-    swapped = co.hertz_normal(co.MATERIALS["nylon"].E, 0.4, g.E, g.nu, 0.05, 0.01, 3.0, m, 2.0)
-    direct = co.hertz_normal(g.E, g.nu, co.MATERIALS["nylon"].E, 0.4, 0.01, 0.05, m, 3.0, 2.0)
+    e_nylon = co.MATERIALS["nylon"].youngs_modulus
+    swapped = co.hertz_normal(e_nylon, 0.4, g.youngs_modulus, g.poisson_ratio, 0.05, 0.01, 3.0, m, 2.0)
+    direct = co.hertz_normal(g.youngs_modulus, g.poisson_ratio, e_nylon, 0.4, 0.01, 0.05, m, 3.0, 2.0)
     for key in ("peak_overlap", "peak_force", "duration"):
         assert swapped[key] == pytest.approx(direct[key], rel=1e-14)
     # speed scaling: overlap ~ v^(4/5), force ~ v^(6/5), duration ~ v^(-1/5)
-    fast = co.hertz_normal(g.E, g.nu, g.E, g.nu, 0.01, 0.01, m, m, 40.0)
+    fast = co.hertz_normal(g.youngs_modulus, g.poisson_ratio, g.youngs_modulus, g.poisson_ratio, 0.01, 0.01, m, m, 40.0)
     assert fast["peak_overlap"] / two["peak_overlap"] == pytest.approx(2 ** 0.8, rel=1e-12)
     assert fast["peak_force"] / two["peak_force"] == pytest.approx(2 ** 1.2, rel=1e-12)
     assert fast["duration"] / two["duration"] == pytest.approx(2 ** -0.2, rel=1e-12)
@@ -173,7 +175,8 @@ def test_hertz_force_overlap_matches_paper_curves():
     assert t2["peak_force"] == pytest.approx(11.326e3, rel=0.03)
     # an elastic plane of the same material (pysph's choice) would be off by ~50 %
     m = co.MATERIALS["al_alloy_test2"]
-    elastic = co.hertz_normal(m.E, m.nu, m.E, m.nu, 0.1, math.inf, t2["m_star"], math.inf, 0.2)
+    elastic = co.hertz_normal(m.youngs_modulus, m.poisson_ratio, m.youngs_modulus, m.poisson_ratio, 0.1, math.inf,
+                              t2["m_star"], math.inf, 0.2)
     k_el = 4 / 3 * elastic["E_star"] * np.sqrt(elastic["R_star"])
     assert abs(k_el * (49.988e-6) ** 1.5 / 11.326e3 - 1.0) > 0.4
 
@@ -343,10 +346,10 @@ def test_specs_are_complete():
     for spec in co.TESTS.values():
         for name in spec.materials:
             m = co.MATERIALS[name]
-            assert m.E > 0 and 0 < m.nu < 0.5 and m.rho > 0
+            assert m.youngs_modulus > 0 and 0 < m.poisson_ratio < 0.5 and m.density > 0
         if spec.sweep is not None:
             assert 6 <= spec.sweep.size <= 17 and np.all(np.diff(spec.sweep) > 0)
-    assert math.isinf(co.wall_material("al_oxide").E)
+    assert math.isinf(co.wall_material("al_oxide").youngs_modulus)
     assert co.TESTS[5].e == 1.0 and co.TESTS[5].mu == 0.3
     assert co.TESTS[8].radius2 == pytest.approx(5 * co.TESTS[8].radius)
 
@@ -477,8 +480,8 @@ def test_measure_is_frame_independent(number):
     if spec.radius2 is None:
         post, _ = co._rigid_post_plane(pre, spec.radius, spec.mu, spec.e)
     else:
-        m1 = float(co.sphere_mass(spec.radius, co.MATERIALS[spec.materials[0]].rho))
-        m2 = float(co.sphere_mass(spec.radius2, spec.density_ratio2 * co.MATERIALS[spec.materials[0]].rho))
+        m1 = float(co.sphere_mass(spec.radius, co.MATERIALS[spec.materials[0]].density))
+        m2 = float(co.sphere_mass(spec.radius2, spec.density_ratio2 * co.MATERIALS[spec.materials[0]].density))
         post, _ = co._rigid_post_two(pre, spec.radius, spec.radius2, m1, m2, spec.mu, spec.e)
     rot = lambda state: {k: v @ Q.T for k, v in state.items()}  # noqa: E731
     frame = (Q @ co.DEFAULT_FRAME[0], Q @ co.DEFAULT_FRAME[1])

@@ -9,7 +9,8 @@ tests and by post-processing code without starting the engine.
 
 Contents
 --------
-1. ``MATERIALS`` (``Material``: E, nu, rho) and ``TESTS`` (``ChungOoiTest``: radius,
+1. ``MATERIALS`` (the engine's ``dem.materials.Material``: youngs_modulus, poisson_ratio,
+   density) and ``TESTS`` (``ChungOoiTest``: radius,
    speeds, mu, e, the swept input, what the wall is, sources), plus ``wall_material``.
 2. Hertz theory: ``hertz_normal`` (peak overlap, peak force, contact duration) and
    ``hertz_history`` (force-time and force-overlap curves by ODE integration).
@@ -132,6 +133,7 @@ Caulk 2023), pysph dem examples (chung test 4, 5, 7, 8).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Mapping, Optional
 
@@ -139,47 +141,39 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.special import beta as _beta_fn
 
+from dem.materials import Material   # the engine's material (numpy only; no Taichi)
+
 # ---------------------------------------------------------------------------------------
 # Materials
 # ---------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class Material:
-    """Isotropic elastic material: Young's modulus E (Pa, inf = rigid), Poisson ratio nu,
-    density rho (kg/m^3)."""
-
-    name: str
-    E: float
-    nu: float
-    rho: float
-
-    @property
-    def G(self) -> float:
-        """Shear modulus E / (2 (1 + nu)) in Pa."""
-        return self.E / (2.0 * (1.0 + self.nu))
+def _elastic(name: str, E: float, nu: float, rho: float) -> Material:
+    """The engine's Hertz material with the paper's Young's modulus E (Pa), Poisson ratio nu
+    and density rho (kg/m^3); friction and restitution are set per test (``TESTS``)."""
+    return Material(name, model="hertz", youngs_modulus=E, poisson_ratio=nu, density=rho)
 
 
 MATERIALS: dict[str, Material] = {
     # test 1 (Kratos, YADE Test1.py, pysph)
-    "glass": Material("glass", 4.8e10, 0.20, 2800.0),
-    "limestone": Material("limestone", 2.0e10, 0.25, 2500.0),
+    "glass": _elastic("glass", 4.8e10, 0.20, 2800.0),
+    "limestone": _elastic("limestone", 2.0e10, 0.25, 2500.0),
     # test 2: Kratos Materials2.json and YADE Test2.py both use nu = 0.30, rho = 2699;
     # tests 4, 6, 8 use the paper's other Al alloy entry nu = 0.33, rho = 2700 (YADE Test4.py,
     # pysph tests 4 and 8).  The stiffness difference (2 % in E*) is inside all tolerances.
-    "al_alloy_test2": Material("al_alloy_test2", 7.0e10, 0.30, 2699.0),
-    "mg_alloy": Material("mg_alloy", 4.0e10, 0.35, 1800.0),
+    "al_alloy_test2": _elastic("al_alloy_test2", 7.0e10, 0.30, 2699.0),
+    "mg_alloy": _elastic("mg_alloy", 4.0e10, 0.35, 1800.0),
     # tests 3 and 4
-    "al_oxide": Material("al_oxide", 3.8e11, 0.23, 4000.0),
-    "cast_iron": Material("cast_iron", 1.0e11, 0.25, 7000.0),
-    "al_alloy": Material("al_alloy", 7.0e10, 0.33, 2700.0),
+    "al_oxide": _elastic("al_oxide", 3.8e11, 0.23, 4000.0),
+    "cast_iron": _elastic("cast_iron", 1.0e11, 0.25, 7000.0),
+    "al_alloy": _elastic("al_alloy", 7.0e10, 0.33, 2700.0),
     # test 5 (pysph chung test 5)
-    "steel": Material("steel", 2.08e11, 0.30, 7850.0),
-    "polyethylene": Material("polyethylene", 1.0e9, 0.40, 1400.0),
+    "steel": _elastic("steel", 2.08e11, 0.30, 7850.0),
+    "polyethylene": _elastic("polyethylene", 1.0e9, 0.40, 1400.0),
     # tests 6 and 8 (pysph test 8)
-    "nylon": Material("nylon", 2.5e9, 0.40, 1000.0),
+    "nylon": _elastic("nylon", 2.5e9, 0.40, 1000.0),
     # test 7 (pysph test 7; note pysph's Al alloy there has E = 7e11, a typo for 7e10)
-    "copper": Material("copper", 1.2e11, 0.35, 8900.0),
+    "copper": _elastic("copper", 1.2e11, 0.35, 8900.0),
 }
 
 
@@ -194,7 +188,7 @@ def wall_material(sphere: Material | str) -> Material:
     elastic one; the rigid-body results of tests 4-6 do not depend on it at all.
     """
     m = MATERIALS[sphere] if isinstance(sphere, str) else sphere
-    return Material(m.name + "_rigid_plane", np.inf, m.nu, m.rho)
+    return dataclasses.replace(m, name=m.name + "_rigid_plane", youngs_modulus=np.inf)
 
 
 def sphere_mass(radius, rho):
@@ -621,17 +615,18 @@ def _two_sphere_kinematics(state, R1, R2, frame):
 def theory_test1(material="glass"):
     """Hertz reference of test 1 for 'glass' or 'limestone' (approach speed 2 x 10 m/s)."""
     spec, m = _spec(1, material)
-    mass = float(sphere_mass(spec.radius, m.rho))
-    return hertz_normal(m.E, m.nu, m.E, m.nu, spec.radius, spec.radius2, mass, mass,
-                        spec.v1 + spec.v2)
+    mass = float(sphere_mass(spec.radius, m.density))
+    return hertz_normal(m.youngs_modulus, m.poisson_ratio, m.youngs_modulus, m.poisson_ratio, spec.radius,
+                        spec.radius2, mass, mass, spec.v1 + spec.v2)
 
 
 def theory_test2(material="al_alloy_test2"):
     """Hertz reference of test 2 for 'al_alloy_test2' or 'mg_alloy' on a rigid plane."""
     spec, m = _spec(2, material)
     w = wall_material(m)
-    mass = float(sphere_mass(spec.radius, m.rho))
-    return hertz_normal(m.E, m.nu, w.E, w.nu, spec.radius, np.inf, mass, np.inf, spec.v1)
+    mass = float(sphere_mass(spec.radius, m.density))
+    return hertz_normal(m.youngs_modulus, m.poisson_ratio, w.youngs_modulus, w.poisson_ratio, spec.radius, np.inf,
+                        mass, np.inf, spec.v1)
 
 
 def measure_test1(t, overlap, force=None):
@@ -842,7 +837,7 @@ def theory_test7(theta_deg=None, material=None, speed=None, mu=None, e=None, R=N
     mu = spec.mu if mu is None else mu
     e = spec.e if e is None else e
     R = spec.radius if R is None else R
-    m = float(sphere_mass(R, mat.rho))
+    m = float(sphere_mass(R, mat.density))
     pre = pre_state_test7(theta_deg, speed, R, spin_sense)
     post, r = _rigid_post_two(pre, R, R, m, m, mu, e)
     out = measure_test7(pre, post, R)
@@ -887,8 +882,8 @@ def theory_test8(theta_deg=None, material=None, v_n=None, mu=None, e=None, R1=No
     e = spec.e if e is None else e
     R1 = spec.radius if R1 is None else R1
     R2 = R1 * (spec.radius2 / spec.radius if radius_ratio is None else radius_ratio)
-    rho2 = mat.rho * (spec.density_ratio2 if density_ratio is None else density_ratio)
-    m1, m2 = float(sphere_mass(R1, mat.rho)), float(sphere_mass(R2, rho2))
+    rho2 = mat.density * (spec.density_ratio2 if density_ratio is None else density_ratio)
+    m1, m2 = float(sphere_mass(R1, mat.density)), float(sphere_mass(R2, rho2))
     pre = pre_state_test8(theta_deg, v_n, R1)
     post, r = _rigid_post_two(pre, R1, R2, m1, m2, mu, e)
     out = measure_test8(pre, post, R1, R2, mu, e)
