@@ -203,6 +203,7 @@ def summary(sim, extra: dict | None = None) -> dict:
     wall time (s), dt (s), particle-steps per second, counts, versions, final recorder values,
     contact figures, energies (J) when tracked and the measurement regions."""
     import math
+    sim.finish_history()   # final holds the end of the run, and so does history.csv written after
     n = sim.model.n_balls
     res = {"steps": sim.step_count, "simulated_time": sim.time, "wall_time": sim.wall_time, "dt": sim.dt,
            "critical_dt": sim.critical_dt,

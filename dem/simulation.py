@@ -199,10 +199,15 @@ class Simulation:
                     progress(k, k)
                 else:
                     progress(min(k, steps), steps)
-        if k and (not self.history.rows or self.history.rows[-1][0] != self.step_count):
-            # a row at the end of the run, so history.csv ends where the run does
-            self.history.take(self)
         self.wall_time += _time.perf_counter() - t0
+
+    def finish_history(self) -> None:
+        """Record a history row at the current step unless the last row is already there,
+        so a written history ends where the run does. Called once when a run's results are
+        taken (``dem.rundir.summary``, a protocol's result), not at the end of every
+        ``run()``: a protocol advances in many short runs and would get a row after each."""
+        if not self.history.rows or self.history.rows[-1][0] != self.step_count:
+            self.history.take(self)
 
     def _after_rebuild(self) -> None:
         crit = self.engine.contact_critical_step()

@@ -453,5 +453,6 @@ class Protocol:
             raise RuntimeError(f"{self.name}: result() before run()")
         from dem.rundir import summary
         sim = self.sim
+        sim.finish_history()
         return ProtocolResult(self.name, dict(self.config), self.summarize(sim), Table.from_history(sim.history),
                               self.tables(sim), self.figures(sim), summary(sim), self.stopped_by)
