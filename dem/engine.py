@@ -192,6 +192,7 @@ class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ClumpKernels, P
     def rebuild(self) -> None:
         """Rebuild the neighbour and wall lists; raises ``CapacityError`` if a table is full."""
         t0 = time.perf_counter()
+        self.resolve_peak_partners()     # they point into the pair table about to change
         skin = self.skin
         if self.features.meshes:
             most = int(self._mesh_candidates(skin))
@@ -231,9 +232,12 @@ class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ClumpKernels, P
         over its own radius (-), the other body of that contact (ball index ≥ 0, −1 − wall
         index) and displacement in one step over its radius, |v| dt / r (-)."""
         n = self.n_balls
-        p = self.peak.to_numpy()[:n][self.slot_of.to_numpy()[:n]]
-        return {"overlap_ratio": p[:, 0], "partner": np.rint(p[:, 2]).astype(np.int64),
-                "step_travel": np.sqrt(p[:, 1])}
+        self.resolve_peak_partners()
+        slot = self.slot_of.to_numpy()[:n]
+        p = self.peak.to_numpy()[:n][slot]
+        r = self.radius.to_numpy()[:n][slot]
+        return {"overlap_ratio": p[:, 0] / r, "partner": np.rint(p[:, 2]).astype(np.int64),
+                "step_travel": np.sqrt(p[:, 1]) / r}
 
     def reset_peaks(self) -> None:
         """Start the per-ball peaks of ``peaks`` afresh (the health check has read them)."""

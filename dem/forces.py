@@ -115,21 +115,22 @@ class ForceKernels:
     @ti.func
     def _ball_side(self, i, dt):
         """Force (N) and torque (N·m) on ball i from its contacts: its pairs as ball i (its
-        row), as partner (through the transposed list) and its wall contacts; and its
-        deepest contact for the health check (``_note_peaks``): half its overlap (m), its
-        entry and which table holds it (0 row, 1 transposed row, 2 wall entries)."""
+        row), as partner (through the transposed list) and its wall contacts; and for the
+        health check (``_note_peaks``) half the overlap (m) of its deepest contact and
+        that contact's code (``_pair_code``; a wall: −1 − its index)."""
         ri = self.radius[i]
         f_acc = ti.Vector([0.0, 0.0, 0.0])
         t_acc = ti.Vector([0.0, 0.0, 0.0])
         work = ti.Vector([0.0, 0.0])
-        deep, deep_k, deep_of = 0.0, -1, 0
+        # the deepest contact: selects, not branches (a branch here costs 10 % of a step)
+        deep, code = 0.0, 0
         for k in range(self.row_start[i], self.row_start[i + 1]):
             h = pairtable.get(self.pair_half_overlap, k)[0]
             f_acc += pairtable.get(self.pair_force, k)
             # (arm n) × F with the arm r − δ/2 of this ball
             t_acc += (ri - h) * pairtable.get(self.pair_nxf, k)
-            if h > deep:
-                deep, deep_k = h, k
+            code = ti.select(h > deep, self._pair_code(k, 0), code)
+            deep = ti.max(deep, h)
             if ti.static(self.features.rolling):
                 t_acc += pairtable.get(self.pair_mr, k)
             if ti.static(self.features.energy):
@@ -139,55 +140,62 @@ class ForceKernels:
             h = pairtable.get(self.pair_half_overlap, k)[0]
             f_acc -= pairtable.get(self.pair_force, k)
             t_acc += (ri - h) * pairtable.get(self.pair_nxf, k)
-            if h > deep:
-                deep, deep_k, deep_of = h, k, 1
+            code = ti.select(h > deep, self._pair_code(k, 1), code)
+            deep = ti.max(deep, h)
             if ti.static(self.features.rolling):
                 t_acc -= pairtable.get(self.pair_mr, k)
         if ti.static(self.features.energy):
             self.energy_acc[i][E_DAMPING] += work[0]
             self.energy_acc[i][E_FRICTION] += work[1]
         if ti.static(self.features.walls):
-            f_w, t_w, half_w, k_w = self._wall_contacts_of(i, dt)
+            f_w, t_w, wall_deep, wall_g = self._wall_contacts_of(i, dt)
             f_acc += f_w
             t_acc += t_w
-            if half_w > deep:
-                deep, deep_k, deep_of = half_w, k_w, 2
-        return f_acc, t_acc, deep, deep_k, deep_of
+            code = ti.select(wall_deep > deep, -1 - wall_g, code)
+            deep = ti.max(deep, wall_deep)
+        return f_acc, t_acc, deep, code
 
     @ti.func
-    def _note_peaks(self, i, deep, deep_k, deep_of, travel2):
-        """Raise ball i's health peaks (``state.allocate``: ``peak``) with its deepest
-        contact (half overlap ``deep`` (m) in entry ``deep_k`` of table ``deep_of``, from
-        ``_ball_side``) and the square of its displacement this step (m²). A few flops and
-        a load per ball; it stores, and looks its partner up, only when a peak grows."""
+    def _pair_code(self, k, side):
+        """Code of pair entry k seen from its row ball (side 0) or its partner (side 1), for
+        ``peak`` until ``resolve_peak_partners`` names the ball: below −n_walls."""
+        return -1 - ti.static(self.n_walls) - 2 * k - side
+
+    @ti.func
+    def _note_peaks(self, i, deep, code, travel2):
+        """Raise ball i's health peaks (``state.allocate``: ``peak``) with half the overlap
+        (m) of its deepest contact and its code (from ``_ball_side``) and the square of its
+        displacement this step (m²): one load, two maxima, a select and one store per ball,
+        without a branch (a branch, or the code in a field of its own, cost 3–10 % of a step)."""
         p = self.peak[i]
-        ri = self.radius[i]
-        grew = False
-        if 2.0 * deep > p[0] * ri:
-            p[0] = 2.0 * deep / ri
-            other = 0
-            if deep_of == 0:
-                other = self.ball_id[self.nbr[deep_k]]
-            elif deep_of == 1:
-                other = self.ball_id[self.pair_ball[deep_k]]
-            else:
-                other = -1 - self.went_wall[deep_k]
-            p[2] = ti.cast(other, self.real)
-            grew = True
-        if travel2 > p[1] * ri * ri:
-            p[1] = travel2 / (ri * ri)
-            grew = True
-        if grew:
-            self.peak[i] = p
+        h = 2.0 * deep
+        self.peak[i] = ti.Vector([ti.max(p[0], h), ti.max(p[1], travel2), ti.select(h > p[0], code, p[2])],
+                                 dt=ti.f64)
+
+    @ti.kernel
+    def resolve_peak_partners(self):
+        """Turn the pair codes in ``peak`` into the partners' scene indices, while the
+        pair table they point into is still the one they were taken from (before a
+        rebuild renumbers it, and before the peaks are read)."""
+        ti.loop_config(serialize=self.serial)
+        for i in range(self.n_balls):
+            c = ti.cast(self.peak[i][2], ti.i32)
+            if c < -ti.static(self.n_walls):
+                e = -1 - ti.static(self.n_walls) - c
+                k = e // 2
+                slot = self.nbr[k]
+                if e % 2 == 1:
+                    slot = self.pair_ball[k]
+                self.peak[i][2] = ti.cast(self.ball_id[slot], ti.f64)
 
     @ti.func
     def _gather_ball_sides(self, dt):
         ti.loop_config(serialize=self.serial)
         for i in range(self.n_balls):
-            f_acc, t_acc, deep, deep_k, deep_of = self._ball_side(i, dt)
+            f_acc, t_acc, deep, code = self._ball_side(i, dt)
             self.force[i] = self.force[i] + f_acc
             self.torque[i] = self.torque[i] + t_acc
-            self._note_peaks(i, deep, deep_k, deep_of, 0.0)
+            self._note_peaks(i, deep, code, 0.0)
 
     @ti.func
     def wall_geometry(self, i, g):
@@ -268,20 +276,20 @@ class ForceKernels:
     @ti.func
     def _wall_contacts_of(self, i, dt):
         """Contacts of ball i with walls: force (N) and torque (N·m) on i, half the deepest
-        overlap (m) and its entry. The walls' totals are summed from the entries when read
+        overlap (m) and its wall. The walls' totals are summed from the entries when read
         (``compute_wall_totals``)."""
         ri = self.radius[i]
         wi = self.omega[i]
         f_acc = ti.Vector([0.0, 0.0, 0.0])
         t_acc = ti.Vector([0.0, 0.0, 0.0])
-        deep, deep_k = 0.0, -1
+        deep, deep_g = 0.0, 0
         for k in range(self.wrow_start[i], self.wrow_start[i + 1]):
             g = self.went_wall[k]
             delta, n, v_wall, mat = self.wall_geometry(i, g)
             zero = ti.Vector([0.0, 0.0, 0.0])
             if delta > 0.0:
-                if 0.5 * delta > deep:
-                    deep, deep_k = 0.5 * delta, k
+                deep_g = ti.select(0.5 * delta > deep, g, deep_g)
+                deep = ti.max(deep, 0.5 * delta)
                 arm = ri - 0.5 * delta
                 v_rel = self.vel[i] + wi.cross(arm * n) - v_wall
                 v_damp = v_rel
@@ -313,7 +321,7 @@ class ForceKernels:
                 self.went_force[k] = zero
                 if ti.static(self.features.rolling):
                     self.went_mr[k] = zero
-        return f_acc, t_acc, deep, deep_k
+        return f_acc, t_acc, deep, deep_g
 
     @ti.func
     def _strain(self, law, r_eff, delta, xi, mr):

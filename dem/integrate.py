@@ -100,7 +100,7 @@ class IntegratorKernels:
         for i in range(self.n_balls):
             # the ball's contacts (its sides of its pairs, its wall contacts) join its force
             # here, in the same pass as its kick (no separate loop over the balls)
-            f_j, t_j, deep, deep_k, deep_of = self._ball_side(i, dt)
+            f_j, t_j, deep, code = self._ball_side(i, dt)
             F = self.force[i] + f_j
             T = self.torque[i] + t_j
             x = self.pos[i]
@@ -133,7 +133,7 @@ class IntegratorKernels:
             else:
                 self.force[i] = F
                 self.torque[i] = T
-            self._note_peaks(i, deep, deep_k, deep_of, v_end.norm_sqr() * dt * dt)
+            self._note_peaks(i, deep, code, v_end.norm_sqr() * dt * dt)
             if (x - self.ref_pos[i]).norm_sqr() > thr2:
                 # a plain store of the same value by any thread, rarely taken: no atomic
                 # on one shared address per ball, which two threads fight over

@@ -82,11 +82,11 @@ def allocate(e, model, caps: Capacities, real, position_real=None) -> None:
         setattr(e, name, ti.Vector.field(3, real, n))
     e.ref_pos = ti.Vector.field(3, preal, n)
     # the health check's per-ball peaks since it last looked (ForceKernels._note_peaks):
-    # 0 largest overlap / own radius of the ball's contacts, 1 largest (|v| dt / r)² of a
-    # step, 2 the partner of that overlap (scene ball ≥ 0, −1 − wall; exact integers in
-    # f32 up to 2²⁴ balls). Raised by the ball's own thread in the final kick, reset by
-    # the check (a store only when a peak grows, so no extra traffic in a quiet step)
-    e.peak = ti.Vector.field(3, real, n)
+    # the largest overlap of the ball's contacts (m), the largest (|v| dt)² of a step (m²)
+    # and the other body of that overlap (scene ball ≥ 0, −1 − wall, or a pair's code);
+    # raised by the ball's own thread in the final kick, reset by the check. In f64 in
+    # every precision, so the code is an exact integer; one record, one store a step
+    e.peak = ti.Vector.field(3, ti.f64, n)
     # constant external body force per ball (N), only in scenes that use one
     e.body_force = ti.Vector.field(3, real, n if model.features.body_forces else 1)
     # rigid clumps: members are balls; each clump integrates its centroid and orientation.

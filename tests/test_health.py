@@ -111,6 +111,28 @@ def test_an_overlap_that_heals_between_two_checks_is_caught():
     assert ratio == pytest.approx(peak, rel=0.01)
 
 
+def test_the_partner_of_a_healed_pair_overlap_is_named_across_rebuilds():
+    """A 5 mm ball (scene ball 2) hits a resting 10 mm ball (ball 1) at 1.5 m/s and
+    bounces off; the list is rebuilt many times meanwhile and the balls are stored in the
+    reverse of scene order. The only check, at the end, names ball 2 and ball 1 and the
+    peak overlap over the smaller radius, v √(m*/k) / r = 0.70 (within 1 %)."""
+    b = SceneBuilder()
+    b.add_material(soft())
+    b.add_ball(0.005, [0.5, 0.0, 0.0])
+    b.add_ball(R, [0.0, 0.0, 0.0])
+    b.add_ball(0.005, [-0.016, 0.0, 0.0], [1.5, 0.0, 0.0])
+    b.add_ball(0.005, [-0.5, 0.0, 0.0])
+    sim = Simulation(b.finalize(), Settings(gravity=(0, 0, 0), safety=0.05, check_every=10 ** 6))
+    m = 2650.0 * 4 / 3 * math.pi * np.array([R, 0.005]) ** 3
+    peak = 1.5 * math.sqrt(m[0] * m[1] / m.sum() / 226.0) / 0.005
+    with pytest.raises(NumericalError) as err:
+        sim.run(duration=0.012)
+    msg = str(err.value)
+    assert sim.engine.rebuilds > 10 and sim.engine.slot(0) == 3
+    assert "overlap of ball 2 with ball 1 reached" in msg, msg
+    assert float(msg.split("reached ")[1].split(" of")[0]) == pytest.approx(peak, rel=0.01)
+
+
 def test_a_ball_that_moves_more_than_the_limit_in_one_step_is_caught():
     """Nothing touches it, but a ball at 10 m/s moves |v| dt = 0.99 r a step with this
     soft material (dt = 0.2 √(m*/k), m* = m/2 for two balls): if it met the other ball
