@@ -122,7 +122,7 @@ class ForceKernels:
         f_acc = ti.Vector([0.0, 0.0, 0.0])
         t_acc = ti.Vector([0.0, 0.0, 0.0])
         work = ti.Vector([0.0, 0.0])
-        # the deepest contact: selects, not branches (a branch here costs 10 % of a step)
+        # the deepest contact, by selects: branches in the gather and kick cost up to 10 %
         deep, code = 0.0, 0
         for k in range(self.row_start[i], self.row_start[i + 1]):
             h = pairtable.get(self.pair_half_overlap, k)[0]
