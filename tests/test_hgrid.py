@@ -26,8 +26,10 @@ def _scene(n=3000, seed=1, clumps=False):
 
 
 def _sim(model, levels):
+    # the scene overlaps on purpose (it tests the broad phase, not the physics): the health
+    # limits, the starting-overlap check included, are lifted
     return Simulation(model, Settings(gravity=(0, 0, -9.81), dt=1e-7, skin=SKIN, grid_levels=levels,
-                                      check_every=10 ** 9))
+                                      check_every=10 ** 9, max_overlap_ratio=1e9))
 
 
 def _pairs(engine):
