@@ -290,7 +290,7 @@ def _coerce_kind(k: Key, value, where: str):
             fail("must be a list of [i, j] ball index pairs")
         return [list(p) for p in value]
     if k.kind == "servo":
-        return _table(SERVO, value, where)
+        return validate_table(SERVO, value, where)
     if k.kind == "pair":
         if not isinstance(value, list) or len(value) != 2 or not all(isinstance(v, str) for v in value):
             fail('must be a list of two material names, e.g. ["glass", "steel"]')
