@@ -129,6 +129,7 @@ def test_parallel_loops_agree_with_serial_ones():
         np.testing.assert_allclose(b, a, rtol=0, atol=1e-6 * weight)
 
 
+@pytest.mark.slow   # the default-run budget; default run: the bit-identical resume
 def test_checkpoint_with_energy_totals_of_the_earlier_format_resumes_its_books(tmp_path):
     """Checkpoints written before the energy books were kept per ball hold one total per
     term; loading one puts the totals back, so the books read the same (round-off)."""

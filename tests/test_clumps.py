@@ -181,6 +181,7 @@ def test_clump_collision_conserves_momentum_and_energy(polyhedron):
     assert abs(sim.energies()["kinetic"] - e0) < 1e-3 * e0
 
 
+@pytest.mark.slow   # the default-run budget; default run: the frictionless clump collision's momentum and energy
 def test_frictional_clump_collision_conserves_momentum_and_books_friction(polyhedron):
     """The same with friction: momenta still hold (internal forces), and the energy books
     balance within 2 % of the kinetic energy (friction work booked)."""
@@ -275,6 +276,7 @@ def test_clumps_resume_bit_identical_from_a_checkpoint(tmp_path, polyhedron):
         assert np.array_equal(a[key], b_[key]), key
 
 
+@pytest.mark.slow   # the default-run budget; default run: the viewer's snapshot and scene-tree tests
 def test_viewer_draws_each_clump_as_its_true_shape(polyhedron, tmp_path):
     """The viewer gets one instanced true-shape mesh per template, placed at each clump's
     centroid with its orientation, and hides the member spheres."""
@@ -314,6 +316,7 @@ def _template_file(tmp_path, template, name):
     return path.name
 
 
+@pytest.mark.slow   # the default-run budget; default run: test_asset_scenes places the clump_pour scene's clump cloud
 def test_scene_file_places_clumps_and_clump_clouds(tmp_path, polyhedron):
     """[[clumps]] and [[clump_clouds]] in a scene file: templates from `mastic shape fill`
     files, clouds without overlap of the bounding spheres, random orientations, several

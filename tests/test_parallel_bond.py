@@ -8,6 +8,7 @@ contact never engages and the bond alone carries the load.
 import math
 
 import numpy as np
+import pytest
 
 from dem import Material, SceneBuilder, Settings, Simulation
 
@@ -81,6 +82,7 @@ def _ramp_to_break(sim, ball, direction, f_start, f_end, steps, every=20):
     return seen.get("f")
 
 
+@pytest.mark.slow   # the default-run budget; default run: the shear break at cohesion × area
 def test_tensile_break_at_strength_times_area():
     """Slowly pulled apart, the bond breaks in tension at σ̄c A (within 1 %), its force and
     moment vanish, and the released strain energy is booked."""
@@ -139,6 +141,7 @@ def test_bending_moment_rotation_is_kn_I():
     assert abs(-slope / (KN * I) - 1) < 0.01
 
 
+@pytest.mark.slow   # the default-run budget; default run: the bending and twist stiffness kn I, ks J
 def test_cantilever_chain_tip_deflection_and_rotation():
     r"""A straight chain of N+1 bonded balls (ball 0 clamped), tip load P ⊥ the chain.
 

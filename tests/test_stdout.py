@@ -71,6 +71,7 @@ def _bench(name, args, tmp_path):
     return p, json.loads(out.read_text())
 
 
+@pytest.mark.slow   # the default-run budget; default run: the shape --json, help and run stdout tests; test_bench runs the benchmark
 def test_bench_throughput_report_on_stdout_figures_in_json(tmp_path):
     p, res = _bench("throughput", ["--n", "1000", "--steps", "5", "--repeat", "1"], tmp_path)
     assert res["runs"][0]["n"] == 1000 and "1000 balls: timed run 1/1" in p.stderr

@@ -81,6 +81,7 @@ def test_shapes_notebook_runs_and_shows_the_templates(monkeypatch, tmp_path):
     assert {"/mastic/clumps/t0", "/mastic/clumps/t1", "/mastic/clumps/t2", "/mastic/balls"} <= nodes
 
 
+@pytest.mark.slow   # the default-run budget; default run: the quickstart notebook and the stored notebooks' check
 def test_pavement_notebook_loads_a_bonded_slab_and_cracks_it(monkeypatch, tmp_path):
     """The bonded two-layer slab: the floor carries the wheel load (within 1 %), the
     surface deflects most under the plate, the overload breaks bonds in tension, and the

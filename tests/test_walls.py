@@ -118,7 +118,8 @@ def _tube(radius, length, segments=64):
     return np.array(tris, float)
 
 
-@pytest.mark.parametrize("inside", [True, False])
+# inside the tube in the slow step (the default-run budget); outside in the default run
+@pytest.mark.parametrize("inside", [pytest.param(True, marks=pytest.mark.slow), False])
 def test_cylinder_rim_rebound_matches_the_mesh_tube(inside):
     """A ball striking the top rim of a finite tube at 45° rebounds along the rim normal
     with its speed (elastic), the tube taking 2 m v, exactly as the same tube as a mesh
