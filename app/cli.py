@@ -5,6 +5,7 @@
   mastic shape ...                   aggregate shape utility (params, make, fill)
   mastic bench throughput ...        engine benchmarks (figures and JSON, not tests)
   mastic view [SCENE] [--demo]       live browser viewer (viser), prints its local address
+  mastic specimen gradation NAME     a gradation's sieve table and curve, mass per fraction
 
 Bad input ends with one line on stderr naming the key, the value and what is allowed.
 """
@@ -88,6 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_bench(sub)
     from .viewer.cli import add_subcommand as add_view
     add_view(sub)
+    from .specimen_cli import add_subcommand as add_specimen
+    add_specimen(sub)
     return p
 
 

@@ -306,20 +306,26 @@ def shipped_gradations() -> list[str]:
     return sorted(names)
 
 
-def _read_toml(path: str, where: str) -> dict:
+def read_toml(path: str, where: str, what: str = "a gradation file (TOML)") -> dict:
+    """A TOML file parsed; a missing, unreadable or malformed file is a one-line ConfigError
+    naming ``where`` and saying it expected ``what``."""
+    if os.path.isdir(path):
+        raise ConfigError(where, path, f"is a folder; expected {what}")
+    if not os.path.isfile(path):
+        raise ConfigError(where, path, f"file not found; expected {what}")
     try:
         with open(path, "rb") as fh:
             return tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(where, path, f"not valid TOML ({exc})") from None
     except UnicodeDecodeError:
-        raise ConfigError(where, path, "is not text (not UTF-8); expected a gradation file (TOML)") from None
+        raise ConfigError(where, path, f"is not text (not UTF-8); expected {what}") from None
     except OSError as exc:
         raise ConfigError(where, path, f"cannot be read ({exc.strerror or exc})") from None
 
 
 def _from_file(path: str, where: str) -> Gradation:
-    t = validate_table(FILE_KEYS, _read_toml(path, where), path)
+    t = validate_table(FILE_KEYS, read_toml(path, where), path)
     name = t["name"] or os.path.splitext(os.path.basename(path))[0]
     return Gradation.create(name, t["sieves_mm"], t["passing_percent"], t["min_passing_percent"],
                             t["max_passing_percent"], t["source"], where=path)
@@ -343,9 +349,11 @@ def load_gradation(name: str, where: str = "gradation.name") -> Gradation:
                       + " (or a gradation file .toml)")
 
 
-def gradation_from_config(table: dict, where: str = "gradation") -> tuple[Gradation, dict]:
+def gradation_from_config(table: dict, where: str = "gradation", base_dir: str | None = None
+                          ) -> tuple[Gradation, dict]:
     """The ``[gradation]`` table of a specimen config (``GRADATION_KEYS``) → (the gradation,
-    the resolved table with defaults filled in and the cut size checked)."""
+    the resolved table with defaults filled in and the cut size checked). A gradation file
+    named by a relative path is looked for in ``base_dir`` (the config's folder) when given."""
     cfg = validate_table(GRADATION_KEYS, table, where)
     curve = cfg["sieves_mm"] is not None or cfg["passing_percent"] is not None
     if cfg["name"] is not None and curve:
@@ -357,7 +365,10 @@ def gradation_from_config(table: dict, where: str = "gradation") -> tuple[Gradat
             if cfg[k] is not None:
                 raise ConfigError(f"{where}.{k}", cfg[k], "limits go with a user curve (sieves_mm); a named "
                                   "gradation brings its own")
-        g = load_gradation(cfg["name"], f"{where}.name")
+        name = cfg["name"]
+        if base_dir is not None and name.lower().endswith(".toml") and not os.path.isabs(name):
+            name = os.path.join(base_dir, name)
+        g = load_gradation(name, f"{where}.name")
     elif curve:
         if cfg["sieves_mm"] is None:
             raise ConfigError(f"{where}.sieves_mm", None, "a user curve needs the sieve openings (mm) with its "
@@ -629,8 +640,9 @@ def gradation_figure(gradation: Gradation, cut_size: float | None = None,
     ax.set_ylim(0.0, 102.0)
     ax.set_xlabel("sieve opening (mm, log scale)")
     ax.set_ylabel("passing (% by mass)")
-    ax.set_title(title or f"{gradation.name}" + (f" ({gradation.source})" if len(gradation.source) < 40 else ""),
-                 fontsize="medium")
+    # the standard's short name (before its first comma) is enough in a title
+    short = gradation.source.split(",")[0]
+    ax.set_title(title or gradation.name + (f" ({short})" if short else ""), fontsize="medium")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize="small", loc="upper left")
     fig.tight_layout()

@@ -215,3 +215,24 @@ def test_user_curve_with_limits_and_a_cut_between_sieves():
     assert g.coarse_share(0.003) == pytest.approx(1 - (25 + 15 * math.log(3 / 2.36) / math.log(4.75 / 2.36)) / 100)
     with pytest.raises(ConfigError, match="must lie within the limits"):
         Gradation.create("x", [19.0, 9.5], [100, 50], [100, 60], [100, 80])
+
+
+def test_the_tables_are_package_data():
+    """`pip install .` ships assets/gradations: the package finder of pyproject.toml lists it
+    and its package-data patterns take every table (a wheel built from a clean copy held all
+    eight, read back by load_gradation from the installed tree)."""
+    import fnmatch
+    import os
+    import tomllib
+
+    from setuptools import find_namespace_packages
+
+    from protocols.gradation import ASSET_DIR
+    root = os.path.dirname(os.path.dirname(ASSET_DIR))
+    with open(os.path.join(root, "pyproject.toml"), "rb") as fh:
+        st = tomllib.load(fh)["tool"]["setuptools"]
+    found = find_namespace_packages(root, include=st["packages"]["find"]["include"])
+    assert "assets.gradations" in found
+    patterns = st["package-data"]["*"]
+    files = [f for f in os.listdir(ASSET_DIR)]
+    assert len(files) == 8 and all(any(fnmatch.fnmatch(f, p) for p in patterns) for f in files)
