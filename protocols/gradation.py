@@ -48,6 +48,9 @@ ASSET_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file_
 #: a particle passes an opening w when its size ≤ w (1 + PASS_RTOL): shapes.sieve's tolerance
 PASS_RTOL = 1e-9
 
+#: the most particles one sample may hold (a bound on memory: 40 bytes a particle)
+MAX_PARTICLES = 50_000_000
+
 SIZE_LAWS = ("uniform", "log-uniform", "curve")
 _LAW_DOC = ("how particle sizes are drawn within a sieve fraction: uniform (as many particles of each size "
             "between the two sieves), log-uniform (uniform in log size), curve (mass spread uniformly over log "
@@ -170,16 +173,22 @@ class Gradation:
         return float(np.interp(math.log(size), np.log(s[::-1]), p[::-1]))
 
     def check_cut(self, cut_size: float, where: str = "gradation.cut_size") -> float:
-        """``cut_size`` (m) checked: from the smallest sieve up to, not including, the largest
-        (above it nothing would be a particle). Returns it as a float."""
+        """``cut_size`` (m) checked: one of the sieves or between two, from the smallest sieve
+        up to, not including, the smallest one that passes 100 % (at or above it nothing would
+        be a particle). Returns it as a float."""
         s = self.sieves
         if isinstance(cut_size, bool) or not isinstance(cut_size, (int, float)) or not math.isfinite(cut_size):
             raise ConfigError(where, cut_size, "must be a finite size in m")
-        lo, hi = s[-1], s[0]
+        full = int(np.flatnonzero(self.passing >= 100.0)[-1])     # the smallest sieve all passes
+        if full == s.size - 1:
+            raise ConfigError(where, cut_size, f"{self.name} passes 100 % at every sieve: nothing is retained to "
+                              "become particles")
+        lo, hi = s[-1], s[full]
         if cut_size < lo * (1.0 - PASS_RTOL) or cut_size >= hi * (1.0 - PASS_RTOL):
-            nearest = lo if cut_size < lo else s[1]
+            nearest = lo if cut_size < lo else s[full + 1]
             raise ConfigError(where, cut_size, f"must be one of the sieves of {self.name} or between two, from "
-                              f"{lo:g} m up to below the largest, {hi:g} m; nearest feasible: {nearest:g} m")
+                              f"{lo:g} m up to below {hi:g} m (the smallest sieve that all the aggregate passes); "
+                              f"nearest feasible sieve: {nearest:g} m")
         return float(cut_size)
 
     def coarse_share(self, cut_size: float) -> float:
@@ -548,6 +557,10 @@ def sample_by_mass(gradation: Gradation, cut_size: float, coarse_mass: float, de
         raise ConfigError("mix.aggregate_density", density, "must be a positive density (kg/m³)")
     fractions = gradation.fractions(cut_size)
     targets = gradation.fraction_masses(coarse_mass, cut_size)
+    expected = sum(m / (density * float(volume(np.array([f.upper]))[0])) for f, m in zip(fractions, targets))
+    if expected > MAX_PARTICLES:
+        raise ConfigError("coarse_mass", coarse_mass, f"would make more than {expected:.3g} particles (kg); the "
+                          f"sampler draws at most {MAX_PARTICLES:.0e}")
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
 
     def mass_of(d):

@@ -32,6 +32,7 @@ from dem.errors import ConfigError
 from dem.scenefile import Key, validate_table
 
 __all__ = ["WATER_DENSITY", "gmm", "gmb", "air_voids", "vma", "vfa", "Mix", "VolumeFractions", "mix_from_config",
+           "specimen_volumetrics",
            "mould_volume", "MIX_KEYS", "MOULD_KEYS"]
 
 WATER_DENSITY = 1000.0   # kg/m³: specific gravity = density / WATER_DENSITY
@@ -180,8 +181,8 @@ class Mix:
         what the stones can pack) a coarse fraction above it is refused, naming the nearest
         feasible air voids."""
         if not (isinstance(passing_at_cut, (int, float)) and 0.0 <= passing_at_cut < 100.0):
-            raise ConfigError("gradation.cut_size", passing_at_cut, "passes ≥ 100 % of the aggregate: no particles "
-                              "would be left; choose a smaller cut size")
+            raise ConfigError("passing_at_cut", passing_at_cut, "must be ≥ 0 and < 100 (% of the aggregate "
+                              "passing the cut size; at 100 no particles would be left)")
         pc = 1.0 - passing_at_cut / 100.0
         agg = 1.0 - self.vma_percent / 100.0
         coarse = agg * pc
@@ -211,6 +212,35 @@ class Mix:
             f = self.volume_fractions(passing_at_cut)
             d.update({f"{k}_volume_fraction": v for k, v in f._asdict().items()})
         return d
+
+
+def specimen_volumetrics(coarse_volume: float, specimen_volume: float, mix: Mix, passing_at_cut: float) -> dict:
+    """Volumetrics of a built specimen from its particles' exact solid volume.
+
+    ``coarse_volume`` (m³): the particles' solid volume (above the cut); ``specimen_volume``
+    (m³): the volume the specimen fills (mould section × compacted height); the mastic that
+    goes with those particles holds the fine aggregate (the mass passing the cut in the same
+    gradation) and the mix's binder. Then VV is what particles and mastic leave, and Gmb, VMA
+    and VFA follow by the relations above. Returns coarse_volume_fraction and porosity (the
+    DEM porosity of the particles alone, 1 − coarse), mastic_volume_fraction,
+    air_voids_percent, gmb, vma_percent, vfa_percent. At the coarse fraction of
+    ``mix.volume_fractions`` it gives back the mix's VV, VMA and VFA."""
+    for key, v in (("coarse_volume", coarse_volume), ("specimen_volume", specimen_volume)):
+        if not (isinstance(v, (int, float)) and v > 0.0 and math.isfinite(v)):
+            raise ConfigError(key, v, "must be a positive volume (m³)")
+    if not (isinstance(passing_at_cut, (int, float)) and 0.0 <= passing_at_cut < 100.0):
+        raise ConfigError("passing_at_cut", passing_at_cut, "must be ≥ 0 and < 100 (%)")
+    pc = 1.0 - passing_at_cut / 100.0
+    aggregate_mass = coarse_volume * mix.aggregate_density / pc
+    aggregate = aggregate_mass / mix.aggregate_density / specimen_volume
+    mix_mass = aggregate_mass * 100.0 / (100.0 - mix.binder_content_percent)
+    gmb_value = mix_mass / specimen_volume / WATER_DENSITY
+    vv = air_voids(gmb_value, mix.gmm)
+    vma_value = 100.0 * (1.0 - aggregate)
+    coarse = coarse_volume / specimen_volume
+    return {"coarse_volume_fraction": coarse, "porosity": 1.0 - coarse,
+            "mastic_volume_fraction": 1.0 - coarse - vv / 100.0, "air_voids_percent": vv, "gmb": gmb_value,
+            "vma_percent": vma_value, "vfa_percent": vfa(vma_value, vv)}
 
 
 def mix_from_config(table: dict, where: str = "mix") -> tuple[Mix, dict]:

@@ -124,7 +124,7 @@ def test_particle_counts_follow_the_size_law(law):
 def test_the_reference_particle_counts():
     """volumetrics.md: about 1.7 kg of coarse aggregate, roughly 9 000–10 000 particles above
     2.36 mm and about 1 700 above 4.75 mm. Those figures are what the fraction masses give
-    with every sphere at the geometric mean size of its fraction (9 570 and 1 760 here);
+    with every sphere at the geometric mean size of its fraction (9 895 and 1 761 here);
     sampled counts depend on the size law within the fractions: uniform in size gives the
     fewest (about 7 500 and 1 400), mass uniform in log size the most (about 11 800 and 2 070)."""
     g = load_gradation("AC-13")
@@ -193,8 +193,12 @@ def one_line(exc):
     ({"sieves_mm": [16, 13.2], "passing_percent": [100, 101]}, "gradation.passing_percent", "≤ 100"),
     ({"sieves_mm": [16, 13.2], "passing_percent": [95, 90]}, "gradation.passing_percent", "largest sieve"),
     ({"sieves_mm": [16, 13.2, 9.5], "passing_percent": [100, 90]}, "gradation.passing_percent", "one value per"),
-    ({"name": "AC-13", "cut_size": 0.00005}, "gradation.cut_size", "nearest feasible: 7.5e-05"),
-    ({"name": "AC-13", "cut_size": 0.016}, "gradation.cut_size", "nearest feasible: 0.0132"),
+    ({"name": "AC-13", "cut_size": 0.00005}, "gradation.cut_size", "nearest feasible sieve: 7.5e-05"),
+    ({"name": "AC-13", "cut_size": 0.016}, "gradation.cut_size", "nearest feasible sieve: 0.0132"),
+    ({"sieves_mm": [26.5, 19, 16, 9.5], "passing_percent": [100, 100, 90, 50], "cut_size": 0.02},
+     "gradation.cut_size", "below 0.019 m"),
+    ({"sieves_mm": [16, 9.5], "passing_percent": [100, 100], "cut_size": 0.0095}, "gradation.cut_size",
+     "nothing is retained"),
     ({"name": "AC-14"}, "gradation.name", "unknown gradation; shipped: AC-13"),
     ({"name": "AC-13", "sieves_mm": [16, 13.2]}, "gradation.sieves_mm", "not both"),
     ({}, "gradation.name is missing", "shipped gradation"),
@@ -236,3 +240,9 @@ def test_the_tables_are_package_data():
     patterns = st["package-data"]["*"]
     files = [f for f in os.listdir(ASSET_DIR)]
     assert len(files) == 8 and all(any(fnmatch.fnmatch(f, p) for p in patterns) for f in files)
+
+
+def test_a_sample_too_large_to_draw_is_refused_before_drawing():
+    g = load_gradation("AC-13")
+    with pytest.raises(ConfigError, match=r"^coarse_mass = 10000000.0: would make more than"):
+        sample_by_mass(g, 0.00236, 1e7, DENSITY, seed=1)

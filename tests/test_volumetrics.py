@@ -13,7 +13,8 @@ import pytest
 
 from dem.errors import ConfigError
 from protocols.gradation import load_gradation
-from protocols.volumetrics import Mix, air_voids, gmb, gmm, mix_from_config, mould_volume, vfa, vma
+from protocols.volumetrics import (Mix, air_voids, gmb, gmm, mix_from_config, mould_volume, specimen_volumetrics, vfa,
+                                  vma)
 
 AC13_PASSING_236 = 37.0
 
@@ -114,3 +115,19 @@ def test_prism_mould_and_wrong_keys():
         mould_volume({"shape": "prism", "length": 0.3, "height": 0.05})
     with pytest.raises(ConfigError, match=r"^mould.length = 0.3"):
         mould_volume({"shape": "cylinder", "length": 0.3})
+
+
+def test_specimen_volumetrics_from_the_particles(example):
+    """A specimen whose particles fill the mix's coarse fraction has the mix's VV, VMA, VFA;
+    compacted 2 % less high (same particles), its VV drops to 1 − 0.96/0.98 of the volume."""
+    volume, _ = mould_volume({})
+    coarse = example.volume_fractions(37.0).coarse * volume
+    v = specimen_volumetrics(coarse, volume, example, 37.0)
+    assert v["air_voids_percent"] == pytest.approx(4.0, abs=1e-10)
+    assert v["vma_percent"] == pytest.approx(example.vma_percent, rel=1e-12)
+    assert v["vfa_percent"] == pytest.approx(example.vfa_percent, rel=1e-12)
+    assert v["gmb"] == pytest.approx(example.gmb, rel=1e-12)
+    assert v["porosity"] == pytest.approx(1.0 - 0.534, abs=5e-4)
+    lower = specimen_volumetrics(coarse, 0.98 * volume, example, 37.0)
+    assert lower["air_voids_percent"] == pytest.approx(100.0 * (1.0 - 0.96 / 0.98), rel=1e-9)
+    assert lower["coarse_volume_fraction"] == pytest.approx(v["coarse_volume_fraction"] / 0.98, rel=1e-12)
