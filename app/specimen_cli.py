@@ -92,10 +92,16 @@ def resolve_gradation(source: str, cut_size: float | None = None):
     if kind != "config":
         g = load_gradation(source)
         return g, (None if cut_size is None else g.check_cut(cut_size, "--cut-size")), None
+    from dem.errors import ConfigError
     table = doc["gradation"]
     if cut_size is not None and isinstance(table, dict):
         table = {**table, "cut_size": cut_size}
-    g, cfg = gradation_from_config(table, base_dir=os.path.dirname(os.path.abspath(source)))
+    try:
+        g, cfg = gradation_from_config(table, base_dir=os.path.dirname(os.path.abspath(source)))
+    except ConfigError as exc:
+        if cut_size is not None and exc.key == "gradation.cut_size":    # the option's value, not the file's
+            raise ConfigError("--cut-size", exc.value, exc.allowed) from None
+        raise
     return g, cfg["cut_size"], doc
 
 
@@ -195,16 +201,21 @@ def _gradation(args) -> int:
     return 0
 
 
+def _gradation_epilog() -> str:
+    # rendered only when the help is shown (app.cli._Parser): the names come from the tables
+    from protocols.gradation import shipped_gradations
+    return ("NAME is a shipped gradation (" + ", ".join(shipped_gradations()) + "); FILE.toml a gradation file "
+            "(sieves_mm with min_passing_percent and max_passing_percent, or passing_percent) or a specimen config "
+            "([gradation] and optionally [mould] and [mix]; its cut size applies).")
+
+
 def _add_gradation(group) -> None:
     g = group.add_parser(
         "gradation", help="a gradation's sieve table and curve, and the mass per fraction for a specimen",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
         description="The sieve table of a gradation (sieve, the standard's min and max, the design curve: the "
                     "midpoint unless a curve is given) and, for a cut size, the mass of aggregate retained on "
                     "each sieve above it in a specimen, with the mix volumetrics.",
-        epilog="SOURCE is a shipped gradation (AC-13, AC-16, AC-20, AC-25, SMA-13, SMA-16, OGFC-13, "
-               "Superpave-12.5), a gradation file (.toml with sieves_mm and the limits or passing_percent), or a "
-               "specimen config (.toml with [gradation] and optionally [mould] and [mix]; its cut size applies).")
+        epilog=_gradation_epilog)
     g.add_argument("source", metavar="NAME|FILE.toml", help="a shipped gradation, a gradation file or a specimen config")
     g.add_argument("--cut-size", metavar="M", help="cut size in m (a sieve or between two): finer aggregate goes "
                    "into the mastic; adds the mass per fraction")

@@ -280,6 +280,9 @@ def _check(g: Gradation, where: str) -> None:
     if p[0] != 100.0:
         raise ConfigError(f"{where}.{key}", p.tolist(), f"all the aggregate must pass the largest sieve "
                           f"({_mm(sieves[0])}): 100 there, or add a larger sieve that passes 100; nearest feasible: 100")
+    if (g.min_passing is None) != (g.max_passing is None):
+        raise ConfigError(f"{where}.min_passing_percent", None if g.min_passing is None else "…",
+                          "limits come in pairs: give both min_passing_percent and max_passing_percent, or neither")
     if g.min_passing is not None:
         lo, hi = np.asarray(g.min_passing, dtype=float), np.asarray(g.max_passing, dtype=float)
         _check_curve(lo, sieves, f"{where}.min_passing_percent")

@@ -84,6 +84,15 @@ def test_specimen_config_uses_its_mould(tmp_path, capsys):
     assert big["mould"]["volume"] == pytest.approx(math.pi * 0.075 ** 2 * 0.15, rel=1e-12)
 
 
+def test_cut_size_option_overrides_the_config(tmp_path, capsys):
+    cfg = tmp_path / "specimen.toml"
+    cfg.write_text(CONFIG)
+    rc, out, _ = run(["specimen", "gradation", str(cfg), "--cut-size", "0.00475", "--json"], capsys)
+    assert rc == 0 and json.loads(out)["passing_at_cut_percent"] == pytest.approx(53.0, abs=1e-12)
+    rc, out, err = run(["specimen", "gradation", str(cfg), "--cut-size", "0.02"], capsys)
+    assert rc == 2 and err.startswith("mastic: error: --cut-size = 0.02: ") and "nearest feasible sieve" in err
+
+
 def test_png_is_written_whole(tmp_path, capsys):
     png = tmp_path / "curve.png"
     rc, out, err = run(["specimen", "gradation", "OGFC-13", "--cut-size", "0.00236", "--png", str(png)], capsys)
