@@ -41,7 +41,7 @@ from dem.scenefile import Key, validate_table
 
 __all__ = ["Gradation", "Fraction", "Sample", "load_gradation", "shipped_gradations", "gradation_from_config",
            "sample_by_mass", "sieve_analysis", "sphere_volume", "scaled_volume", "gradation_figure",
-           "GRADATION_KEYS", "SIZE_LAWS", "ASSET_DIR"]
+           "read_toml", "GRADATION_KEYS", "SIZE_LAWS", "ASSET_DIR", "PASS_RTOL", "MAX_PARTICLES"]
 
 #: the shipped tables: ``assets/gradations`` beside the packages (in a checkout and installed)
 ASSET_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "assets", "gradations")
