@@ -16,12 +16,12 @@ once, from the smaller ball. Smaller levels have smaller slots, so that ball is 
 smaller slot: the row-of-min(i, j) rule that the history carry-over, the transposed list,
 the bond links and the readers rely on holds unchanged. A single-level scene compiles to
 the plain dense grid.
-Mesh walls get a per-ball list of candidate triangles closer than r + skin.
+Wall kinds do their own per-ball work first (mesh walls: a list of candidate triangles closer
+than r + skin, ``WallGroup.prepare``).
 """
 import taichi as ti
 
 from . import pairtable
-from .walls import closest_on_triangle
 
 
 class BroadphaseKernels:
@@ -329,29 +329,6 @@ class BroadphaseKernels:
         self._index_pair_balls()
 
     @ti.kernel
-    def _mesh_candidates(self, skin: ti.template()) -> ti.i32:
-        """Per ball, the triangles closer than r + skin; returns the largest count found."""
-        self.tri_cand_max[None] = 0
-        ti.loop_config(serialize=self.serial)
-        for m in range(self.features.meshes):
-            self.mesh_disp_ref[m] = self.mesh_disp[m]
-        ti.loop_config(serialize=self.serial)
-        for i in range(self.n_balls):
-            cnt = 0
-            xi = self.pos[i]
-            reach = self.radius[i] + skin
-            for t in range(self.n_triangles):
-                off = self.mesh_disp[self.tri_mesh[t]]
-                c = closest_on_triangle(xi, self.tri[t, 0] + off, self.tri[t, 1] + off, self.tri[t, 2] + off)
-                if (c - xi).norm_sqr() < reach * reach:
-                    if cnt < self.caps.triangles:
-                        self.tri_cand[i, cnt] = t
-                    cnt += 1
-            self.tri_cand_count[i] = ti.min(cnt, self.caps.triangles)
-            ti.atomic_max(self.tri_cand_max[None], cnt)
-        return self.tri_cand_max[None]
-
-    @ti.kernel
     def _count_wall_entries(self, skin: ti.template()) -> ti.i32:
         """Count, per ball, the walls closer than the skin; return the total."""
         ti.loop_config(serialize=self.serial)
@@ -361,51 +338,51 @@ class BroadphaseKernels:
                 delta, n, v, mat = self.wall_geometry(i, g)
                 if delta > -skin:
                     cnt += 1
-            self.wcount[i] = cnt
+            self.walls.wcount[i] = cnt
         ti.loop_config(serialize=True)
         for _ in range(1):
             s = 0
             for i in range(self.n_balls):
-                self.wrow_start_new[i] = s
-                s += self.wcount[i]
-            self.wrow_start_new[self.n_balls] = s
-        return self.wrow_start_new[self.n_balls]
+                self.walls.wrow_start_new[i] = s
+                s += self.walls.wcount[i]
+            self.walls.wrow_start_new[self.n_balls] = s
+        return self.walls.wrow_start_new[self.n_balls]
 
     @ti.kernel
     def _fill_wall_entries(self, skin: ti.template(), total: ti.i32):
         """Write the ball–wall entries, carrying the history of those already listed."""
         ti.loop_config(serialize=self.serial)
         for i in range(self.n_balls):
-            k = self.wrow_start_new[i]
-            o0 = self.wrow_start[self.perm[i]]
-            o1 = self.wrow_start[self.perm[i] + 1]
+            k = self.walls.wrow_start_new[i]
+            o0 = self.walls.wrow_start[self.perm[i]]
+            o1 = self.walls.wrow_start[self.perm[i] + 1]
             for g in range(self.n_walls):
                 delta, n, v, mat = self.wall_geometry(i, g)
                 if delta > -skin:
                     zero = ti.Vector([0.0, 0.0, 0.0])
-                    self.went_wall_new[k] = g
-                    self.went_xi_new[k] = zero
-                    self.went_force_new[k] = zero
-                    self.went_branch_new[k] = zero
+                    self.walls.went_wall_new[k] = g
+                    self.walls.went_xi_new[k] = zero
+                    self.walls.went_force_new[k] = zero
+                    self.walls.went_branch_new[k] = zero
                     if ti.static(self.features.rolling):
-                        self.went_mr_new[k] = zero
+                        self.walls.went_mr_new[k] = zero
                     for p in range(o0, o1):
-                        if self.went_wall[p] == g:
-                            self.went_xi_new[k] = self.went_xi[p]
-                            self.went_force_new[k] = self.went_force[p]
-                            self.went_branch_new[k] = self.went_branch[p]
+                        if self.walls.went_wall[p] == g:
+                            self.walls.went_xi_new[k] = self.walls.went_xi[p]
+                            self.walls.went_force_new[k] = self.walls.went_force[p]
+                            self.walls.went_branch_new[k] = self.walls.went_branch[p]
                             if ti.static(self.features.rolling):
-                                self.went_mr_new[k] = self.went_mr[p]
+                                self.walls.went_mr_new[k] = self.walls.went_mr[p]
                     k += 1
         ti.loop_config(serialize=self.serial)
         for i in range(self.n_balls + 1):
-            self.wrow_start[i] = self.wrow_start_new[i]
+            self.walls.wrow_start[i] = self.walls.wrow_start_new[i]
         ti.loop_config(serialize=self.serial)
         for k in range(total):
-            self.went_wall[k] = self.went_wall_new[k]
-            self.went_xi[k] = self.went_xi_new[k]
-            self.went_force[k] = self.went_force_new[k]
-            self.went_branch[k] = self.went_branch_new[k]
+            self.walls.went_wall[k] = self.walls.went_wall_new[k]
+            self.walls.went_xi[k] = self.walls.went_xi_new[k]
+            self.walls.went_force[k] = self.walls.went_force_new[k]
+            self.walls.went_branch[k] = self.walls.went_branch_new[k]
             if ti.static(self.features.rolling):
-                self.went_mr[k] = self.went_mr_new[k]
-        self.n_wall_entries[None] = total
+                self.walls.went_mr[k] = self.walls.went_mr_new[k]
+        self.walls.n_wall_entries[None] = total

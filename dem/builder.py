@@ -180,18 +180,23 @@ class SceneBuilder:
                 np.array([self._templates[c[0]][1].bounding_radius * c[7] for c in self._clumps]))
 
     # ---- walls -----------------------------------------------------------------------
-    def _wall(self, kind: str, name, material, where, **geo) -> int:
+    def add_wall(self, kind: str, name: str | None = None, material: str | None = None, velocity=(0.0, 0.0, 0.0),
+                 where: str | None = None, **geometry) -> int:
+        """Add a wall of a registered ``kind`` ("plane", "cylinder", "mesh" or one a module
+        registers, ``dem.walls.registry``) with its geometry keys (SI, as the kind declares
+        them), translational ``velocity`` (m/s) and material; returns the wall's index."""
+        from .walls import registry
         g = len(self._walls)
-        self._walls.append(dict(kind=kind, name=str(name) if name is not None else str(g),
-                                material=material, where=where or f"walls[{g}]", **geo))
+        w = where or f"walls[{g}]"
+        geo = registry.get(kind, f"{w}.type").validate(w, **geometry)
+        self._walls.append(dict(kind=kind, name=str(name) if name is not None else str(g), material=material,
+                                where=w, velocity=_vec3(velocity, f"{w}.velocity", "m/s"), **geo))
         return g
 
     def add_plane(self, point, normal, material: str | None = None, velocity=(0.0, 0.0, 0.0),
                   name: str | None = None, where: str | None = None) -> int:
         """Infinite plane wall through ``point`` (m); balls touch its ``normal`` side; velocity m/s."""
-        w = where or f"walls[{len(self._walls)}]"
-        return self._wall("plane", name, material, w, point=_vec3(point, f"{w}.point", "m"),
-                          normal=_unit(normal, f"{w}.normal"), velocity=_vec3(velocity, f"{w}.velocity", "m/s"))
+        return self.add_wall("plane", name, material, velocity, where, point=point, normal=normal)
 
     def add_cylinder(self, point, axis, radius: float, material: str | None = None, inside: bool = True,
                      length: float = math.inf, velocity=(0.0, 0.0, 0.0), angular_velocity: float = 0.0,
@@ -202,14 +207,8 @@ class SceneBuilder:
         length: extent along the axis from ``point`` (m); inf for unbounded.
         velocity: translation (m/s); angular_velocity: spin about the axis (rad/s).
         """
-        w = where or f"walls[{len(self._walls)}]"
-        length = float(length)
-        if not length > 0:
-            raise ConfigError(f"{w}.length", length, "must be > 0 (m) or inf")
-        return self._wall("cylinder", name, material, w, point=_vec3(point, f"{w}.point", "m"),
-                          axis=_unit(axis, f"{w}.axis"), radius=_positive(radius, f"{w}.radius", "m"),
-                          inside=bool(inside), length=length, velocity=_vec3(velocity, f"{w}.velocity", "m/s"),
-                          angular_velocity=float(angular_velocity))
+        return self.add_wall("cylinder", name, material, velocity, where, point=point, axis=axis, radius=radius,
+                             inside=inside, length=length, angular_velocity=angular_velocity)
 
     def add_mesh(self, mesh, material: str | None = None, velocity=(0.0, 0.0, 0.0), name: str | None = None,
                  where: str | None = None, scale: float = 1.0, offset=(0.0, 0.0, 0.0)) -> int:
@@ -218,11 +217,7 @@ class SceneBuilder:
         scale multiplies the vertex coordinates (e.g. 1e-3 for a file in mm); offset (m) is added.
         Contact is two-sided: a ball touches the closest point of the surface.
         """
-        w = where or f"walls[{len(self._walls)}]"
-        tris = load_triangles(mesh, f"{w}.file")
-        tris = tris * float(scale) + _vec3(offset, f"{w}.offset", "m")
-        return self._wall("mesh", name, material, w, triangles=tris,
-                          velocity=_vec3(velocity, f"{w}.velocity", "m/s"))
+        return self.add_wall("mesh", name, material, velocity, where, triangles=mesh, scale=scale, offset=offset)
 
     def add_servo(self, wall, where: str | None = None, **keys) -> None:
         """Servo-control wall ``wall`` (the index returned by ``add_*`` or its name) from the
@@ -307,9 +302,9 @@ class SceneBuilder:
             mass[mem] = 1.0 / (1.0 / clumps.mass[c] + d2 / clumps.moments[c].min(axis=1))
         inertia = 0.4 * mass * radius ** 2
 
+        from .walls import registry
         walls = Walls(servos={g: dict(k) for g, k in self._servos.items()})
-        counts = {"plane": 0, "cylinder": 0, "mesh": 0}
-        pl, cy, me = [], [], []
+        by_kind: dict[str, list[dict]] = {}
         seen = set()
         for wd in self._walls:
             if wd["name"] in seen:
@@ -317,31 +312,13 @@ class SceneBuilder:
             seen.add(wd["name"])
             walls.names.append(wd["name"])
             walls.kinds.append(wd["kind"])
-            walls.local_index.append(counts[wd["kind"]])
-            counts[wd["kind"]] += 1
+            walls.local_index.append(len(by_kind.setdefault(wd["kind"], [])))
             wd["mat"] = mat(wd["material"], f"{wd['where']}.material")
-            {"plane": pl, "cylinder": cy, "mesh": me}[wd["kind"]].append(wd)
-        if pl:
-            walls.plane_point = np.array([w["point"] for w in pl])
-            walls.plane_normal = np.array([w["normal"] for w in pl])
-            walls.plane_velocity = np.array([w["velocity"] for w in pl])
-            walls.plane_material = np.array([w["mat"] for w in pl], np.int32)
-        if cy:
-            walls.cyl_point = np.array([w["point"] for w in cy])
-            walls.cyl_axis = np.array([w["axis"] for w in cy])
-            walls.cyl_radius = np.array([w["radius"] for w in cy])
-            walls.cyl_length = np.array([w["length"] for w in cy])
-            walls.cyl_inside = np.array([int(w["inside"]) for w in cy], np.int32)
-            walls.cyl_velocity = np.array([w["velocity"] for w in cy])
-            walls.cyl_spin = np.array([w["angular_velocity"] for w in cy])
-            walls.cyl_material = np.array([w["mat"] for w in cy], np.int32)
-        if me:
-            walls.mesh_triangles = np.concatenate([w["triangles"] for w in me])
-            walls.mesh_of_triangle = np.concatenate(
-                [np.full(len(w["triangles"]), k, np.int32) for k, w in enumerate(me)])
-            walls.mesh_origin = np.array([w["triangles"].reshape(-1, 3).mean(axis=0) for w in me])
-            walls.mesh_velocity = np.array([w["velocity"] for w in me])
-            walls.mesh_material = np.array([w["mat"] for w in me], np.int32)
+            by_kind[wd["kind"]].append(wd)
+        if self._walls:
+            walls.velocity = np.array([wd["velocity"] for wd in self._walls])
+            walls.material = np.array([wd["mat"] for wd in self._walls], np.int32)
+        walls.tables = {k: registry.get(k).table(ws) for k, ws in by_kind.items()}
 
         ball_mats = set(int(m) for m in np.unique(bmat))
         wall_mats = {w["mat"] for w in self._walls}
@@ -354,8 +331,7 @@ class SceneBuilder:
             rolling=any(l.rolling_friction > 0 for l in used),
             friction=any(l.friction > 0 for l in used),
             viscous=any(l.eta > 0 or l.eta_t > 0 for l in used),
-            planes=counts["plane"], cylinders=counts["cylinder"], meshes=counts["mesh"],
-            energy=bool(energy), local_damping=local_damping > 0)
+            energy=bool(energy), local_damping=local_damping > 0, wall_kinds=tuple(walls.kinds_present()))
         body = np.zeros((n, 3))
         for i, f in self._forces.items():
             body[i] = f

@@ -22,6 +22,7 @@ from .integrate import IntegratorKernels
 from .model import Model
 from .probe import ProbeKernels
 from .walls.kernels import WallKernels
+from .walls.state import WallState
 
 MAX_CELLS = 1 << 23
 SERIAL_BELOW = 15000
@@ -45,7 +46,7 @@ def default_capacities(model: Model, skin: float, levels: int | None = None) -> 
         pairs = int(tree.count_neighbors(tree, 2 * rmax + skin) - n) // 2
     elif n > 1:
         pairs = _level_pair_estimate(model, skin, grid)
-    went = _wall_entries(model, skin) if model.walls.count else 0
+    went = _wall_entries(model, skin)
     return state_mod.Capacities(pairs=int(max(1.25 * pairs, 3.5 * n)) + 64,
                                 wall_entries=int(max(1.25 * went, 0.6 * n if model.walls.count else 0)) + 64,
                                 cells=sum(g["cells"] for g in grid), triangles=8, skin=skin)
@@ -110,24 +111,12 @@ def grid_levels(model: Model, skin: float, levels: int | None = None) -> list[di
 
 
 def _wall_entries(model: Model, skin: float) -> int:
-    """Ball–wall pairs closer than the skin in the initial scene (meshes: by bounding box)."""
-    if model.n_balls == 0:
+    """Ball–wall pairs closer than the skin in the initial scene, as each wall kind counts
+    them (``WallKind.near``: a cylinder's rims included, meshes by bounding box)."""
+    if model.n_balls == 0 or not model.walls.count:
         return 0
-    w, x, r = model.walls, model.position, model.radius
-    total = 0
-    for p, nrm in zip(w.plane_point, w.plane_normal):
-        total += int(np.count_nonzero((x - p) @ nrm < r + skin))
-    for p, a, rad, inside in zip(w.cyl_point, w.cyl_axis, w.cyl_radius, w.cyl_inside):
-        rel = x - p
-        rho = np.linalg.norm(rel - np.outer(rel @ a, a), axis=1)
-        gap = rad - rho - r if inside else rho - rad - r
-        total += int(np.count_nonzero(gap < skin))
-    for m in range(len(w.mesh_origin)):
-        tri = w.mesh_triangles[w.mesh_of_triangle == m].reshape(-1, 3)
-        lo, hi = tri.min(axis=0), tri.max(axis=0)
-        pad = (r + skin)[:, None]
-        total += int(np.count_nonzero(np.all((x > lo - pad) & (x < hi + pad), axis=1)))
-    return total
+    from .walls import registry
+    return sum(registry.get(k).near(t, model.position, model.radius, skin) for k, t in model.walls.tables.items())
 
 
 def _grid_shape(model: Model, skin: float, rmax: float | None = None, n: int | None = None):
@@ -172,6 +161,10 @@ class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ClumpKernels, P
         self.n_levels = len(self.grid)
         state_mod.allocate(self, model, caps, real, position_real)
         state_mod.upload(self, model, gravity)
+        # the walls: a group of fields and Taichi functions per wall kind in the scene
+        self.n_walls = model.walls.count
+        self.walls = WallState(model, caps, real, self.preal)
+        self.walls.upload(model)
         ncell = sum(g["cells"] for g in self.grid)
         if ncell > caps.cells:
             raise CapacityError("cells", ncell, caps.cells)
@@ -196,10 +189,7 @@ class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ClumpKernels, P
         t0 = time.perf_counter()
         self.resolve_peak_partners()     # they point into the pair table about to change
         skin = self.skin
-        if self.features.meshes:
-            most = int(self._mesh_candidates(skin))
-            if most > self.caps.triangles:
-                raise CapacityError("triangles", most, self.caps.triangles)
+        self._prepare_walls(skin)
         total = int(self._bin_and_count(skin))
         if total > self.caps.pairs:
             raise CapacityError("pairs", total, self.caps.pairs)
@@ -208,18 +198,24 @@ class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ClumpKernels, P
             raise CapacityError("wall_entries", went, self.caps.wall_entries)
         # the tables fit: store the balls in cell order and build the lists in that order
         self._reorder_and_count(skin)
-        if self.features.meshes:
-            self._mesh_candidates(skin)
+        self._prepare_walls(skin)
         self._fill_and_carry(skin, total)
         if self.n_walls:
             self._count_wall_entries(skin)
             self._fill_wall_entries(skin, went)
-            if self.features.planes or self.features.cylinders:
-                self.mark_wall_references()
+            self.walls.mark_references()
         if self.features.bonds:
             self._link_pairs()
         self.rebuilds += 1
         self.rebuild_time += time.perf_counter() - t0
+
+    def _prepare_walls(self, skin: float) -> None:
+        """Each wall kind's per-ball work before its entries are listed (a mesh: candidate
+        triangles); a table it outgrows raises ``CapacityError``."""
+        for grp in self.walls.groups:
+            for what, most in grp.prepare(self, skin).items():
+                if most > getattr(self.caps, what):
+                    raise CapacityError(what, most, getattr(self.caps, what))
 
     # ---- readings ----------------------------------------------------------------------
     def contact_stats(self) -> dict[str, float]:
@@ -268,14 +264,14 @@ class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ClumpKernels, P
         n = d / dist[:, None]
         point = pos[i] + (rad[i] - 0.5 * delta)[:, None] * n
         force = pairtable.to_numpy(self.pair_force, npairs)[on]
-        nw = int(self.n_wall_entries[None])
+        nw = int(self.walls.n_wall_entries[None])
         out = {"i": ids[i], "j": ids[j], "force": force, "point": point, "normal": n}
         if nw:
-            wrows = self.wrow_start.to_numpy()[: self.n_balls + 1]
+            wrows = self.walls.wrow_start.to_numpy()[: self.n_balls + 1]
             wi = np.repeat(np.arange(self.n_balls), np.diff(wrows))
-            wf = self.went_force.to_numpy()[:nw]
-            wb = self.went_branch.to_numpy()[:nw]
-            wg = self.went_wall.to_numpy()[:nw]
+            wf = self.walls.went_force.to_numpy()[:nw]
+            wb = self.walls.went_branch.to_numpy()[:nw]
+            wg = self.walls.went_wall.to_numpy()[:nw]
             act = np.any(wf != 0.0, axis=1)
             bl = np.linalg.norm(wb[act], axis=1)
             out = {"i": np.concatenate([ids[i], ids[wi[act]]]), "j": np.concatenate([ids[j], -1 - wg[act]]),
@@ -334,10 +330,14 @@ class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ClumpKernels, P
         return int(self.slot_of[ball])
 
     def snapshot(self) -> dict[str, np.ndarray]:
-        return state_mod.snapshot(self)
+        self.compute_wall_totals()
+        out = state_mod.snapshot(self)
+        self.walls.snapshot(out)
+        return out
 
     def restore(self, snap) -> None:
         state_mod.restore(self, snap)
+        self.walls.restore(snap)
         self.index_pair_balls()
         if self.features.bonds:
             self._link_pairs()

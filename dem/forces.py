@@ -14,7 +14,6 @@ from . import pairtable
 from .contact.lanes import scale, norm_sqr, cross, pick, column, one_lane
 from .contact.response import respond
 from .contact.springs import spring, normal_strain_energy
-from .walls import closest_on_triangle, cylinder_contact
 
 E_BODY, E_BOUNDARY, E_DAMPING, E_LOCAL, E_FRICTION = range(5)
 S_BALL_CONTACTS, S_WALL_CONTACTS, S_MAX_OVERLAP, S_MAX_FN, S_MAX_RATIO, S_STRAIN = range(6)
@@ -200,69 +199,30 @@ class ForceKernels:
     @ti.func
     def wall_geometry(self, i, g):
         """Overlap (m, negative for a gap), unit normal from ball i to wall g, wall velocity
-        at the contact point (m/s) and its material (the reference point: ``wall_reference``)."""
+        at the contact point (m/s) and its material (the reference point: ``wall_reference``).
+        One branch per wall kind in the scene (``WallGroup.contact``), unrolled at compile time."""
         x = self.pos[i]
         r = self.radius[i]
-        kind = self.wall_kind[g]
-        w = self.wall_local[g]
+        kind = self.walls.wall_kind[g]
+        w = self.walls.wall_local[g]
         delta = -1e300
         n = ti.Vector([0.0, 0.0, 1.0])
         v_wall = ti.Vector([0.0, 0.0, 0.0])
         mat = 0
-        if ti.static(self.features.planes > 0):
-            if kind == 0:
-                nrm = self.plane_normal[w]
-                delta = r - ti.cast(x - self.plane_point[w], self.real).dot(nrm)
-                n = -nrm
-                v_wall = self.plane_velocity[w]
-                mat = self.plane_material[w]
-        if ti.static(self.features.cylinders > 0):
-            if kind == 1:
-                a = self.cyl_axis[w]
-                rel = ti.cast(x - self.cyl_point[w], self.real)
-                delta, n, u = cylinder_contact(rel, r, a, self.cyl_radius[w], self.cyl_length[w], self.cyl_inside[w])
-                arm = rel + (r - 0.5 * ti.max(delta, 0.0)) * n    # axis point → contact point
-                # the face and the rims move with the axis, the spin and the change of radius
-                v_wall = (self.cyl_velocity[w] + (self.cyl_spin[w] * a).cross(arm)
-                          + self.cyl_radial_velocity[w] * u)
-                mat = self.cyl_material[w]
-        if ti.static(self.features.meshes > 0):
-            if kind == 2:
-                off = self.mesh_disp[w]
-                best = 1e300
-                best_c = x
-                for q in range(self.tri_cand_count[i]):
-                    t = self.tri_cand[i, q]
-                    if self.tri_mesh[t] == w:
-                        c = closest_on_triangle(x, self.tri[t, 0] + off, self.tri[t, 1] + off,
-                                                self.tri[t, 2] + off)
-                        d2 = ti.cast((c - x).norm_sqr(), self.real)
-                        if d2 < best:
-                            best = d2
-                            best_c = c
-                if best < 1e299 and best > 0.0:
-                    dist = ti.sqrt(best)
-                    delta = r - dist
-                    n = ti.cast(best_c - x, self.real) / dist
-                v_wall = self.mesh_velocity[w]
-                mat = self.mesh_material[w]
+        for grp in ti.static(self.walls.groups):
+            if kind == ti.static(grp.code):
+                delta, n, v_wall, mat = grp.contact(w, i, x, r)
         return delta, n, v_wall, mat
 
     @ti.func
     def wall_reference(self, g):
         """Reference point (m) of wall g, about which its moment is taken."""
         ref = ti.Vector([0.0, 0.0, 0.0], dt=self.preal)
-        kind = self.wall_kind[g]
-        w = self.wall_local[g]
-        if ti.static(self.features.planes > 0):
-            if kind == 0:
-                ref = self.plane_point[w]
-        if ti.static(self.features.cylinders > 0):
-            if kind == 1:
-                ref = self.cyl_point[w]
-        if ti.static(self.features.meshes > 0):
-            if kind == 2:
-                ref = self.mesh_origin[w] + self.mesh_disp[w]
+        kind = self.walls.wall_kind[g]
+        w = self.walls.wall_local[g]
+        for grp in ti.static(self.walls.groups):
+            if kind == ti.static(grp.code):
+                ref = grp.reference(w)
         return ref
 
     @ti.func
@@ -275,8 +235,8 @@ class ForceKernels:
         f_acc = ti.Vector([0.0, 0.0, 0.0])
         t_acc = ti.Vector([0.0, 0.0, 0.0])
         deep, deep_g = 0.0, 0
-        for k in range(self.wrow_start[i], self.wrow_start[i + 1]):
-            g = self.went_wall[k]
+        for k in range(self.walls.wrow_start[i], self.walls.wrow_start[i + 1]):
+            g = self.walls.went_wall[k]
             delta, n, v_wall, mat = self.wall_geometry(i, g)
             zero = ti.Vector([0.0, 0.0, 0.0])
             if delta > 0.0:
@@ -290,18 +250,18 @@ class ForceKernels:
                 law = self.laws[self.material[i], mat]
                 mr = zero
                 if ti.static(self.features.rolling):
-                    mr = self.went_mr[k]
+                    mr = self.walls.went_mr[k]
                 f1, m1, fn1, xi1, mr1, ed1, ef1 = self._respond(
                     law, one_lane(n), ti.Vector([delta]), ti.Vector([ri]), ti.Vector([self.mass[i]]),
-                    one_lane(v_rel), one_lane(v_damp), one_lane(wi), one_lane(self.went_xi[k]), one_lane(mr), dt)
+                    one_lane(v_rel), one_lane(v_damp), one_lane(wi), one_lane(self.walls.went_xi[k]), one_lane(mr), dt)
                 force, moment, xi, mr = column(f1, 0), column(m1, 0), column(xi1, 0), column(mr1, 0)
                 ed, ef = ed1[0], ef1[0]
-                self.went_xi[k] = xi
+                self.walls.went_xi[k] = xi
                 if ti.static(self.features.rolling):
-                    self.went_mr[k] = mr
+                    self.walls.went_mr[k] = mr
                 branch = arm * n
-                self.went_force[k] = force
-                self.went_branch[k] = branch
+                self.walls.went_force[k] = force
+                self.walls.went_branch[k] = branch
                 f_acc += force
                 t_acc += branch.cross(force) + moment
                 if ti.static(self.features.energy):
@@ -309,10 +269,10 @@ class ForceKernels:
                     self.energy_acc[i][E_DAMPING] += ed
                     self.energy_acc[i][E_FRICTION] += ef
             else:
-                self.went_xi[k] = zero
-                self.went_force[k] = zero
+                self.walls.went_xi[k] = zero
+                self.walls.went_force[k] = zero
                 if ti.static(self.features.rolling):
-                    self.went_mr[k] = zero
+                    self.walls.went_mr[k] = zero
         return f_acc, t_acc, deep, deep_g
 
     @ti.func

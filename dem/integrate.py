@@ -71,16 +71,13 @@ class IntegratorKernels:
 
     @ti.func
     def _move_walls(self, dt):
-        ti.loop_config(serialize=True)
-        for _ in range(1):
-            for p in range(self.features.planes):
-                self.plane_point[p] += dt * self.plane_velocity[p]
-            for c in range(self.features.cylinders):
-                self.cyl_point[c] += dt * self.cyl_velocity[c]
-                self.cyl_radius[c] += dt * self.cyl_radial_velocity[c]
-                self.cyl_angle[c] += dt * self.cyl_spin[c]
-            for m in range(self.features.meshes):
-                self.mesh_disp[m] += dt * self.mesh_velocity[m]
+        """Each wall kind moves its walls (``WallGroup.move``); nothing without walls."""
+        if ti.static(len(self.walls.groups) > 0):
+            ti.loop_config(serialize=True)
+            for _ in range(1):
+                for grp in ti.static(self.walls.groups):
+                    for w in range(grp.count):
+                        grp.move(w, dt)
 
     @ti.func
     def _final_kick(self, dt, alpha, fuse, dt_next):
@@ -88,12 +85,8 @@ class IntegratorKernels:
         fuse = 1 (never in clump scenes) it goes straight on to the next step's first half
         kick and drift of dt_next (s)."""
         # a ball that moved farther than thr since the last rebuild may have met a partner
-        # the list lacks: 2 d > skin, or (mesh walls) d + the mesh's travel > skin
-        thr = 0.5 * self.skin
-        if ti.static(self.features.meshes > 0):
-            for m in ti.static(range(self.features.meshes)):
-                thr = ti.min(thr, self.skin - ti.cast((self.mesh_disp[m] - self.mesh_disp_ref[m]).norm(), self.real))
-        thr = self.wall_travel_threshold(thr)
+        # the list lacks: 2 d > skin, or d + a wall's travel > skin
+        thr = self.wall_travel_threshold(0.5 * self.skin)
         if thr <= 0.0:
             self.rebuild_flag[None] = 1
         thr2 = thr * thr

@@ -21,9 +21,6 @@ class Features:
     rolling: bool
     friction: bool
     viscous: bool
-    planes: int
-    cylinders: int
-    meshes: int
     energy: bool
     local_damping: bool
     body_forces: bool = False
@@ -33,11 +30,13 @@ class Features:
     contact_bonds: bool = False
     parallel_bonds: bool = False
     burgers: bool = False
+    # the wall kinds in the scene (registry names); each compiles its own branch
+    wall_kinds: tuple = ()
 
     @property
     def walls(self) -> bool:
         """Any wall of any kind."""
-        return self.planes + self.cylinders + self.meshes > 0
+        return bool(self.wall_kinds)
 
     @property
     def bond_links(self) -> bool:
@@ -47,32 +46,41 @@ class Features:
 
 @dataclass
 class Walls:
-    """Wall geometry at time zero (m), prescribed motion (m/s, rad/s) and materials."""
+    """Wall geometry at time zero (m), prescribed motion (m/s, rad/s) and materials.
+
+    Per wall (scene order): name, kind (a registered ``dem.walls`` kind), index within its
+    kind, initial translational velocity (m/s) and material index. Per kind: ``tables[kind]``,
+    the kind's arrays named as the engine's fields (``plane_normal``, ``cyl_radius``,
+    ``mesh_triangles``: see the kind's module); they read as attributes too
+    (``walls.cyl_radius``)."""
     names: list[str] = field(default_factory=list)
-    kinds: list[str] = field(default_factory=list)       # "plane" | "cylinder" | "mesh"
+    kinds: list[str] = field(default_factory=list)
     local_index: list[int] = field(default_factory=list)  # index within its kind
-    plane_point: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
-    plane_normal: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
-    plane_velocity: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
-    plane_material: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
-    cyl_point: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
-    cyl_axis: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
-    cyl_radius: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    cyl_length: np.ndarray = field(default_factory=lambda: np.zeros(0))   # inf: unbounded
-    cyl_inside: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
-    cyl_velocity: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
-    cyl_spin: np.ndarray = field(default_factory=lambda: np.zeros(0))     # rad/s about axis
-    cyl_material: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
-    mesh_triangles: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 3)))
-    mesh_of_triangle: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
-    mesh_origin: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
-    mesh_velocity: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
-    mesh_material: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    material: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
+    tables: dict = field(default_factory=dict)   # kind → {array name → array}
     servos: dict = field(default_factory=dict)   # global index → servo keys (WallHandle.servo)
+
+    def __getattr__(self, name):
+        if name.startswith("__") or name == "tables":
+            raise AttributeError(name)
+        for table in self.tables.values():
+            if name in table:
+                return table[name]
+        raise AttributeError(f"'Walls' has no array {name!r} (kinds in the scene: {', '.join(self.tables) or 'none'})")
 
     @property
     def count(self) -> int:
         return len(self.names)
+
+    def of_kind(self, kind: str) -> list[int]:
+        """Global indices of the walls of ``kind``, in their order within it."""
+        return [g for g, k in enumerate(self.kinds) if k == kind]
+
+    def kinds_present(self) -> list[str]:
+        """The kinds in the scene, in registration order (the order of their codes)."""
+        from .walls import registry
+        return [k.name for k in registry.kinds() if k.name in self.tables]
 
     def global_index(self, kind: str, local: int) -> int:
         for g, (k, l) in enumerate(zip(self.kinds, self.local_index)):
@@ -127,11 +135,8 @@ class Model:
     def domain(self, pad: float) -> tuple[np.ndarray, np.ndarray]:
         """Bounding box (m) of the balls and finite walls, padded by ``pad``."""
         pts = [self.position - self.radius[:, None], self.position + self.radius[:, None]]
-        w = self.walls
-        if len(w.mesh_triangles):
-            pts.append(w.mesh_triangles.reshape(-1, 3))
-        for p, a, length, r in zip(w.cyl_point, w.cyl_axis, w.cyl_length, w.cyl_radius):
-            if np.isfinite(length):
-                pts.append(np.array([p - r, p + r, p + a * length - r, p + a * length + r]))
+        from .walls import registry
+        for kind, table in self.walls.tables.items():
+            pts.extend(registry.get(kind).points(table))
         allp = np.concatenate([q for q in pts if len(q)]) if any(len(q) for q in pts) else np.zeros((1, 3))
         return allp.min(axis=0) - pad, allp.max(axis=0) + pad

@@ -40,18 +40,18 @@ class ProbeKernels:
         for _ in range(1):
             zero = ti.Vector([0.0, 0.0, 0.0])
             for g in range(self.n_walls):
-                self.wall_force[g] = zero
-                self.wall_moment[g] = zero
+                self.walls.wall_force[g] = zero
+                self.walls.wall_moment[g] = zero
             for i in range(self.n_balls):
-                for k in range(self.wrow_start[i], self.wrow_start[i + 1]):
-                    g = self.went_wall[k]
-                    f = self.went_force[k]
+                for k in range(self.walls.wrow_start[i], self.walls.wrow_start[i + 1]):
+                    g = self.walls.went_wall[k]
+                    f = self.walls.went_force[k]
                     m = zero
                     if ti.static(self.features.rolling):
-                        m = self.went_mr[k]
-                    self.wall_force[g] -= f
-                    lever = ti.cast(self.pos[i] - self.wall_reference(g), self.real) + self.went_branch[k]
-                    self.wall_moment[g] -= lever.cross(f) + m
+                        m = self.walls.went_mr[k]
+                    self.walls.wall_force[g] -= f
+                    lever = ti.cast(self.pos[i] - self.wall_reference(g), self.real) + self.walls.went_branch[k]
+                    self.walls.wall_moment[g] -= lever.cross(f) + m
 
     @ti.func
     def _block(self, b):
@@ -91,17 +91,17 @@ class ProbeKernels:
                         max_ratio = ti.max(max_ratio, delta / ti.min(ri, rj))
                         strain += self._strain(self.laws[self.material[i], self.material[j]], ri * rj / (ri + rj),
                                                delta, pairtable.get(self.pair_xi, k), mr)
-                for k in range(self.wrow_start[i], self.wrow_start[i + 1]):
-                    delta, n, v, mat = self.wall_geometry(i, self.went_wall[k])
+                for k in range(self.walls.wrow_start[i], self.walls.wrow_start[i + 1]):
+                    delta, n, v, mat = self.wall_geometry(i, self.walls.went_wall[k])
                     if delta > 0.0:
                         mr = ti.Vector([0.0, 0.0, 0.0])
                         if ti.static(self.features.rolling):
-                            mr = self.went_mr[k]
+                            mr = self.walls.went_mr[k]
                         n_wall += 1.0
                         max_ov = ti.max(max_ov, delta)
-                        max_fn = ti.max(max_fn, -self.went_force[k].dot(n))
+                        max_fn = ti.max(max_fn, -self.walls.went_force[k].dot(n))
                         max_ratio = ti.max(max_ratio, delta / ri)
-                        strain += self._strain(self.laws[self.material[i], mat], ri, delta, self.went_xi[k], mr)
+                        strain += self._strain(self.laws[self.material[i], mat], ri, delta, self.walls.went_xi[k], mr)
             self.stats[S_BALL_CONTACTS] += n_ball
             self.stats[S_WALL_CONTACTS] += n_wall
             ti.atomic_max(self.stats[S_MAX_OVERLAP], max_ov)
@@ -130,8 +130,8 @@ class ProbeKernels:
                         law = self.laws[self.material[i], self.material[j]]
                         fe, sn, st = spring(law, ri * rj / (ri + rj), delta, ti.static(self.features.linear), ti.static(self.features.hertz))
                         crit = ti.min(crit, self._crit(m_eff, sn, st))
-                for k in range(self.wrow_start[i], self.wrow_start[i + 1]):
-                    delta, n, v, mat = self.wall_geometry(i, self.went_wall[k])
+                for k in range(self.walls.wrow_start[i], self.walls.wrow_start[i + 1]):
+                    delta, n, v, mat = self.wall_geometry(i, self.walls.went_wall[k])
                     if delta > 0.0:
                         law = self.laws[self.material[i], mat]
                         fe, sn, st = spring(law, ri, delta, ti.static(self.features.linear), ti.static(self.features.hertz))

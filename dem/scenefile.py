@@ -19,36 +19,7 @@ from .materials import Material, foreign_keys
 from .measure import Region, region_from_config
 from .settings import PRECISIONS, Settings
 
-REQUIRED = object()
-
-
-@dataclass
-class Key:
-    """One config key: kind, default (or REQUIRED), unit, doc, allowed choices, and for
-    numbers an allowed range ``min``/``max`` (inclusive; ``min_open``: strictly above ``min``).
-    Scene-file sections and protocols (``protocols.base``) declare their keys with it."""
-    kind: str          # "float", "int", "bool", "str", "vec3", "list[str]", "list[float]", "dt", "float|inf", "pair"
-    default: object
-    unit: str
-    doc: str
-    choices: tuple = ()
-    min: float | None = None
-    max: float | None = None
-    min_open: bool = False
-
-    def allowed(self) -> str:
-        """The allowed range as text, e.g. "> 0 and ≤ 1 (m/s)" ("" when unbounded)."""
-        parts = []
-        if self.min is not None:
-            parts.append(f"{'>' if self.min_open else '≥'} {self.min:g}")
-        if self.max is not None:
-            parts.append(f"≤ {self.max:g}")
-        return " and ".join(parts) + (f" ({self.unit})" if parts and self.unit != "-" else "")
-
-    def in_range(self, value: float) -> bool:
-        if self.min is not None and not (value > self.min if self.min_open else value >= self.min):
-            return False
-        return self.max is None or value <= self.max
+from .keys import REQUIRED, Key  # noqa: F401  (re-exported: protocols declare keys with it)
 
 
 SIM = {
@@ -135,24 +106,43 @@ SERVO = {
     "max_speed": Key("float", 0.1, "m/s", "speed limit of the wall"),
     "every": Key("int", 10, "-", "steps between servo updates"),
 }
-WALL = {
-    "type": Key("str", REQUIRED, "-", "wall type", ("plane", "cylinder", "mesh")),
-    "name": Key("str", None, "-", "name used by recorders (wall:<name>:force); default its index"),
-    "material": Key("str", None, "-", "material name"),
-    "point": Key("vec3", [0.0, 0.0, 0.0], "m", "plane: a point on it; cylinder: a point on the axis"),
-    "normal": Key("vec3", None, "-", "plane: normal towards the balls (non-zero)"),
-    "axis": Key("vec3", None, "-", "cylinder: axis direction (non-zero)"),
-    "radius": Key("float", None, "m", "cylinder: radius"),
-    "inside": Key("bool", True, "-", "cylinder: balls inside (true) or outside (false)"),
-    "length": Key("float|inf", math.inf, "m", "cylinder: extent along the axis from point (inf: unbounded)"),
-    "angular_velocity": Key("float", 0.0, "rad/s", "cylinder: spin about its axis"),
-    "file": Key("str", None, "-", "mesh: STL/OBJ/PLY file (relative to the scene file)"),
-    "scale": Key("float", 1.0, "-", "mesh: factor applied to the file's coordinates (1e-3 for mm)"),
-    "offset": Key("vec3", [0.0, 0.0, 0.0], "m", "mesh: translation applied after scaling"),
-    "velocity": Key("vec3", [0.0, 0.0, 0.0], "m/s", "prescribed translational velocity"),
-    "servo": Key("servo", None, "-", "servo control, a table of: " + "; ".join(
-        f"{k} [{v.unit}] {v.doc}" for k, v in SERVO.items())),
-}
+# [[walls]]: the common keys, then each registered kind's own (dem.walls); a key that
+# several kinds declare is listed once, its doc naming each kind's meaning
+WALL: dict = {}
+
+
+def _wall_schema() -> None:
+    """Fill ``WALL`` from the registered wall kinds (again whenever one registers)."""
+    from .walls import registry
+    kinds = registry.kinds()
+    own: dict = {}
+    for kind in kinds:
+        for key, k in kind.keys.items():
+            if key in own:
+                first = own[key]
+                own[key] = Key(first.kind, first.default, first.unit, f"{first.doc}; {kind.name}: {k.doc}",
+                               first.choices, first.min, first.max, first.min_open)
+            else:
+                own[key] = Key(k.kind, k.default, k.unit, f"{kind.name}: {k.doc}", k.choices, k.min, k.max, k.min_open)
+    WALL.clear()
+    WALL.update({
+        "type": Key("str", REQUIRED, "-", "wall type", tuple(k.name for k in kinds)),
+        "name": Key("str", None, "-", "name used by recorders (wall:<name>:force); default its index"),
+        "material": Key("str", None, "-", "material name"),
+        **own,
+        "velocity": Key("vec3", [0.0, 0.0, 0.0], "m/s", "prescribed translational velocity"),
+        "servo": Key("servo", None, "-", "servo control, a table of: " + "; ".join(
+            f"{k} [{v.unit}] {v.doc}" for k, v in SERVO.items())),
+    })
+
+
+def _watch_wall_kinds() -> None:
+    from .walls import registry
+    _wall_schema()
+    registry.on_change(_wall_schema)
+
+
+_watch_wall_kinds()
 MEASURE = {
     "name": Key("str", REQUIRED, "-", "region name used by recorders (measure:<name>:porosity)"),
     "shape": Key("str", REQUIRED, "-", "region shape", ("sphere", "cylinder", "box")),
@@ -449,24 +439,16 @@ def build(config: dict, base_dir: str = ".") -> Scene:
         vel = np.tile(c["velocity"], (len(radius), 1))
         b.add_balls(radius, pos, vel, material=c["material"])
     _add_clumps(b, config, base_dir)
+    from .walls import registry
     for i, w in enumerate(config["walls"]):
         where = f"walls[{i}]"
-        t = w["type"]
-        if t == "plane":
-            if w["normal"] is None:
-                raise ConfigError(f"{where}.normal", None, "is required for a plane wall")
-            g = b.add_plane(w["point"], w["normal"], w["material"], w["velocity"], w["name"], where)
-        elif t == "cylinder":
-            if w["axis"] is None or w["radius"] is None:
-                raise ConfigError(f"{where}.{'axis' if w['axis'] is None else 'radius'}", None,
-                                  "is required for a cylinder wall")
-            g = b.add_cylinder(w["point"], w["axis"], w["radius"], w["material"], w["inside"], w["length"],
-                               w["velocity"], w["angular_velocity"], w["name"], where)
-        else:
-            if w["file"] is None:
-                raise ConfigError(f"{where}.file", None, "is required for a mesh wall")
-            path = w["file"] if os.path.isabs(w["file"]) else os.path.join(base_dir, w["file"])
-            g = b.add_mesh(path, w["material"], w["velocity"], w["name"], where, w["scale"], w["offset"])
+        kind = registry.get(w["type"], f"{where}.type")
+        for key in WALL:
+            if key not in kind.keys and key not in ("type", "name", "material", "velocity", "servo") \
+                    and w.get(key) is not None and w[key] != WALL[key].default:
+                raise ConfigError(f"{where}.{key}", w[key], f"not a {kind.name}-wall key; allowed: "
+                                  + ", ".join(["type", "name", "material", "velocity", "servo", *kind.keys]))
+        g = kind.add(b, w, where, base_dir)
         if w["servo"] is not None:
             b.add_servo(g, f"{where}.servo", **w["servo"])
     sim = config["simulation"]

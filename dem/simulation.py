@@ -25,7 +25,7 @@ from .walls.handle import WallSet
 CHECKPOINT_VERSION = 1
 # arrays looked for before the engine reads the rest (a file without them is not a checkpoint)
 CHECKPOINT_KEYS = ("meta_version", "meta_step", "meta_time", "meta_dt", "meta_energy0", "meta_fingerprint",
-                   "meta_history", "meta_history_columns", "n_pairs", "n_wall_entries", "tri_cand")
+                   "meta_history", "meta_history_columns", "n_pairs", "n_wall_entries")
 
 
 class Simulation:
@@ -75,6 +75,7 @@ class Simulation:
         self._inside = None
         # walls: handles by name or index; controllers: objects with ``every`` (steps) and
         # ``update(sim)``, called between steps (a servo from the scene starts here)
+        self._fitted_wall_speed = 0.0    # the largest wall speed (m/s) the time step was fitted to
         self.walls = WallSet(self)
         self.controllers: list = []
         for g, keys in self.model.walls.servos.items():
@@ -326,22 +327,17 @@ class Simulation:
         return np.array(f[k], float)
 
     def wall_vector(self, g: int, what: str) -> np.ndarray:
-        e, w = self.engine, self.model.walls
+        """Force (N), moment (N·m, about its reference point), velocity (m/s) or reference
+        point (m: ``position``) of wall ``g`` now."""
+        e = self.engine
         if what in ("force", "moment"):
             self._read("wall_totals", e.compute_wall_totals)
         if what == "force":
-            return np.array(e.wall_force[g], float)
+            return np.array(e.walls.wall_force[g], float)
         if what == "moment":
-            return np.array(e.wall_moment[g], float)
-        kind, k = w.kinds[g], w.local_index[g]
-        if what == "velocity":
-            return np.array({"plane": e.plane_velocity, "cylinder": e.cyl_velocity,
-                             "mesh": e.mesh_velocity}[kind][k], float)
-        if kind == "plane":
-            return np.array(e.plane_point[k], float)
-        if kind == "cylinder":
-            return np.array(e.cyl_point[k], float)
-        return np.array(e.mesh_origin[k], float) + np.array(e.mesh_disp[k], float)
+            return np.array(e.walls.wall_moment[g], float)
+        grp, k = e.walls.group(g)
+        return grp.velocity(k) if what == "velocity" else grp.position(k)
 
     def set_body_force(self, ball: int, force) -> None:
         """Set the constant body force (N) on scene ball ``ball`` (besides gravity)."""
@@ -361,12 +357,25 @@ class Simulation:
         self.engine.force[k] = (np.array(self.engine.force[k], float) + new - old).tolist()
 
     def set_wall_velocity(self, wall, velocity) -> None:
-        """Prescribe the translational velocity (m/s) of wall ``wall`` (name or index)."""
+        """Prescribe the translational velocity (m/s) of wall ``wall`` (name or index); an
+        automatic time step shrinks to what an impact at the new speed needs."""
+        from .builder import _vec3
         g = self.model.walls.find(wall)
-        kind, k = self.model.walls.kinds[g], self.model.walls.local_index[g]
-        field_ = {"plane": self.engine.plane_velocity, "cylinder": self.engine.cyl_velocity,
-                  "mesh": self.engine.mesh_velocity}[kind]
-        field_[k] = [float(v) for v in velocity]
+        v = _vec3(velocity, f"walls.{self.model.walls.names[g]}.velocity", "m/s")
+        self.fit_step_to_wall_speed(float(np.linalg.norm(v)))
+        grp, k = self.engine.walls.group(g)
+        grp.set_velocity(k, v)
+
+    def fit_step_to_wall_speed(self, speed: float) -> None:
+        """Shrink an automatic time step to safety × the critical step of contacts hit at
+        the scene's reference speed plus ``speed`` (m/s) of a wall: the step chosen at the
+        start only knew the walls' initial speeds. Every path that sets a wall's speed
+        (``set_wall_velocity``, the wall handles, the servo) comes through here."""
+        if self.auto_dt and speed > self._fitted_wall_speed:
+            from .timestep import reference_speed
+            self._fitted_wall_speed = speed
+            crit = critical_step(self.model, self.gravity, reference_speed(self.model, self.gravity) + speed)
+            self.dt = min(self.dt, self.settings.safety * crit)
 
     def energies(self) -> dict[str, float]:
         """Energy terms (J): kinetic, strain (stored in contacts and bonds; ``bond_strain`` is
@@ -514,9 +523,12 @@ class Simulation:
             raise ConfigError("checkpoint", str(path), "was written for a different scene (balls, materials or walls differ)")
         need = int(data["n_pairs"]), int(data["n_wall_entries"])
         caps = self.engine.caps
-        if need[0] > caps.pairs or need[1] > caps.wall_entries or data["tri_cand"].shape[1] > caps.triangles:
+        # a scene with mesh walls saves each ball's candidate triangles (and one without
+        # them did until the wall kinds had their own fields)
+        tri = int(data["tri_cand"].shape[1]) if "tri_cand" in data and data["tri_cand"].ndim == 2 else 0
+        if need[0] > caps.pairs or need[1] > caps.wall_entries or (self.model.walls.tables.get("mesh") and tri > caps.triangles):
             caps = dataclasses.replace(caps, pairs=max(caps.pairs, need[0]), wall_entries=max(caps.wall_entries, need[1]),
-                                       triangles=max(caps.triangles, int(data["tri_cand"].shape[1])))
+                                       triangles=max(caps.triangles, tri))
             self.engine = self._new_engine(caps)
         try:
             self.engine.restore(data)

@@ -14,7 +14,6 @@ import taichi as ti
 from . import pairtable
 
 from . import bonds as bonds_mod
-from .walls import kernels as walls_kernels
 
 
 @dataclass
@@ -35,9 +34,6 @@ _BALL_STATIC = ["radius", "mass", "inv_mass", "inv_inertia", "material", "ball_i
 _CLUMP_FIELDS = ["clump_pos", "clump_vel", "clump_quat", "clump_L", "clump_omega", "clump_force", "clump_torque"]
 _PAIR_FIELDS = ["nbr", "pair_xi", "pair_mr", "pair_force", "tpairs"]
 _GROUPED = {"pair_xi", "pair_mr", "pair_force"}   # stored by lane groups (pairtable)
-_WALL_ENTRY_FIELDS = ["went_wall", "went_xi", "went_mr", "went_force", "went_branch"]
-_SMALL_FIELDS = ["plane_point", "plane_velocity", "cyl_point", "cyl_velocity", "cyl_spin", "cyl_angle",
-                 "mesh_disp", "mesh_velocity", "mesh_disp_ref", "wall_force", "wall_moment"] + walls_kernels.MOTION_FIELDS
 
 
 def allocate(e, model, caps: Capacities, real, position_real=None) -> None:
@@ -45,7 +41,6 @@ def allocate(e, model, caps: Capacities, real, position_real=None) -> None:
     ``real``: contact arithmetic, velocities, forces, histories; ``position_real``: absolute
     positions of balls, clumps and walls (default ``real``)."""
     n = max(model.n_balls, 1)
-    w = model.walls
     vec = ti.types.vector(3, real)
     preal = position_real or real
     e.real, e.vec3, e.preal = real, vec, preal
@@ -151,57 +146,6 @@ def allocate(e, model, caps: Capacities, real, position_real=None) -> None:
     e.trow_start = ti.field(ti.i32, n + 1)
     e.tcount = ti.field(ti.i32, n)
     e.tpairs = ti.field(ti.i32, caps.pairs)
-    # walls
-    nw = max(w.count, 1)
-    e.n_walls = w.count
-    e.wall_force = ti.Vector.field(3, real, nw)    # force on the wall (N)
-    e.wall_moment = ti.Vector.field(3, real, nw)   # moment about its reference point (N·m)
-    e.wall_kind = ti.field(ti.i32, nw)    # 0 plane, 1 cylinder, 2 mesh
-    e.wall_local = ti.field(ti.i32, nw)   # index within its kind
-    # ball–wall entries (CSR by ball) with contact history; *_new are rebuild buffers
-    cw = caps.wall_entries
-    e.n_wall_entries = ti.field(ti.i32, ())
-    e.wrow_start = ti.field(ti.i32, n + 1)
-    e.wrow_start_new = ti.field(ti.i32, n + 1)
-    e.wcount = ti.field(ti.i32, n)
-    cwr = cw if model.features.rolling else 1
-    for suffix in ("", "_new"):
-        setattr(e, "went_wall" + suffix, ti.field(ti.i32, cw))
-        setattr(e, "went_xi" + suffix, ti.Vector.field(3, real, cw))
-        setattr(e, "went_mr" + suffix, ti.Vector.field(3, real, cwr))
-        setattr(e, "went_force" + suffix, ti.Vector.field(3, real, cw))    # force on the ball (N)
-        setattr(e, "went_branch" + suffix, ti.Vector.field(3, real, cw))   # centre → contact (m)
-    npl, ncy, nme = max(len(w.plane_point), 1), max(len(w.cyl_point), 1), max(len(w.mesh_origin), 1)
-    e.plane_point = ti.Vector.field(3, preal, npl)
-    e.plane_normal = ti.Vector.field(3, real, npl)
-    e.plane_velocity = ti.Vector.field(3, real, npl)
-    e.plane_material = ti.field(ti.i32, npl)
-    e.plane_gid = ti.field(ti.i32, npl)
-    e.cyl_point = ti.Vector.field(3, preal, ncy)
-    e.cyl_axis = ti.Vector.field(3, real, ncy)
-    e.cyl_radius = ti.field(real, ncy)
-    e.cyl_length = ti.field(real, ncy)
-    e.cyl_inside = ti.field(ti.i32, ncy)
-    e.cyl_velocity = ti.Vector.field(3, real, ncy)
-    e.cyl_spin = ti.field(real, ncy)
-    e.cyl_angle = ti.field(real, ncy)
-    e.cyl_material = ti.field(ti.i32, ncy)
-    e.cyl_gid = ti.field(ti.i32, ncy)
-    walls_kernels.allocate(e, model, real, preal)
-    ntri = max(len(w.mesh_triangles), 1)
-    e.n_triangles = len(w.mesh_triangles)
-    e.tri = ti.Vector.field(3, preal, (ntri, 3))
-    e.tri_mesh = ti.field(ti.i32, ntri)
-    e.mesh_origin = ti.Vector.field(3, preal, nme)
-    e.mesh_disp = ti.Vector.field(3, preal, nme)
-    e.mesh_disp_ref = ti.Vector.field(3, preal, nme)
-    e.mesh_velocity = ti.Vector.field(3, real, nme)
-    e.mesh_material = ti.field(ti.i32, nme)
-    e.mesh_gid = ti.field(ti.i32, nme)
-    tri_n = n if model.features.meshes else 1
-    e.tri_cand_count = ti.field(ti.i32, tri_n)
-    e.tri_cand = ti.field(ti.i32, (tri_n, caps.triangles))
-    e.tri_cand_max = ti.field(ti.i32, ())
     e.skin = caps.skin
     # scalars: gravity, rebuild state, energy accumulators, statistics (engine precision)
     e.gravity = ti.Vector.field(3, real, ())
@@ -258,34 +202,6 @@ def upload(e, model, gravity) -> None:
         _load(e.clump_first, cs.first)
     _load(e.laws, model.materials.array())
     e.gravity[None] = [float(g) for g in gravity]
-    w = model.walls
-    for k in range(len(w.plane_point)):
-        e.plane_point[k] = w.plane_point[k]
-        e.plane_normal[k] = w.plane_normal[k]
-        e.plane_velocity[k] = w.plane_velocity[k]
-        e.plane_material[k] = int(w.plane_material[k])
-        e.plane_gid[k] = w.global_index("plane", k)
-    for g, (kind, loc) in enumerate(zip(w.kinds, w.local_index)):
-        e.wall_kind[g] = {"plane": 0, "cylinder": 1, "mesh": 2}[kind]
-        e.wall_local[g] = loc
-    for k in range(len(w.cyl_point)):
-        e.cyl_point[k] = w.cyl_point[k]
-        e.cyl_axis[k] = w.cyl_axis[k]
-        e.cyl_radius[k] = float(w.cyl_radius[k])
-        e.cyl_length[k] = float(w.cyl_length[k]) if np.isfinite(w.cyl_length[k]) else 1e300
-        e.cyl_inside[k] = int(w.cyl_inside[k])
-        e.cyl_velocity[k] = w.cyl_velocity[k]
-        e.cyl_spin[k] = float(w.cyl_spin[k])
-        e.cyl_material[k] = int(w.cyl_material[k])
-        e.cyl_gid[k] = w.global_index("cylinder", k)
-    if len(w.mesh_triangles):
-        _load(e.tri, w.mesh_triangles)
-        _load(e.tri_mesh, w.mesh_of_triangle.astype(np.int32))
-        for k in range(len(w.mesh_origin)):
-            e.mesh_origin[k] = w.mesh_origin[k]
-            e.mesh_velocity[k] = w.mesh_velocity[k]
-            e.mesh_material[k] = int(w.mesh_material[k])
-            e.mesh_gid[k] = w.global_index("mesh", k)
     bonds_mod.upload(e, model, _load)
 
 
@@ -303,10 +219,8 @@ def _books(field, arr):
 
 def snapshot(e) -> dict[str, np.ndarray]:
     """Complete dynamic state as numpy arrays (pair tables cut to the used length)."""
-    e.compute_wall_totals()
-    out = {name: getattr(e, name).to_numpy() for name in _BALL_FIELDS + _BALL_STATIC + _SMALL_FIELDS + _CLUMP_FIELDS}
-    for count, rows, names in (("n_pairs", "row_start", _PAIR_FIELDS),
-                               ("n_wall_entries", "wrow_start", _WALL_ENTRY_FIELDS)):
+    out = {name: getattr(e, name).to_numpy() for name in _BALL_FIELDS + _BALL_STATIC + _CLUMP_FIELDS}
+    for count, rows, names in (("n_pairs", "row_start", _PAIR_FIELDS),):
         k = int(getattr(e, count)[None])
         out[count] = np.array(k)
         out[rows] = getattr(e, rows).to_numpy()
@@ -314,8 +228,6 @@ def snapshot(e) -> dict[str, np.ndarray]:
             f = getattr(e, name)
             out[name] = pairtable.to_numpy(f, k) if name in _GROUPED else f.to_numpy()[:k]
     out["trow_start"] = e.trow_start.to_numpy()
-    out["tri_cand_count"] = e.tri_cand_count.to_numpy()
-    out["tri_cand"] = e.tri_cand.to_numpy()
     for name in bonds_mod.BOND_STATE_FIELDS:
         out[name] = getattr(e, name).to_numpy()
     return out
@@ -323,11 +235,10 @@ def snapshot(e) -> dict[str, np.ndarray]:
 
 def restore(e, snap: dict[str, np.ndarray]) -> None:
     """Load a ``snapshot`` (possibly into an engine with larger tables)."""
-    for name in _BALL_FIELDS + _BALL_STATIC + _SMALL_FIELDS + _CLUMP_FIELDS:
+    for name in _BALL_FIELDS + _BALL_STATIC + _CLUMP_FIELDS:
         if name in snap:     # checkpoints written before clumps existed lack the clump fields
             _load(getattr(e, name), _books(getattr(e, name), snap[name]))
-    for count, rows, names in (("n_pairs", "row_start", _PAIR_FIELDS),
-                               ("n_wall_entries", "wrow_start", _WALL_ENTRY_FIELDS)):
+    for count, rows, names in (("n_pairs", "row_start", _PAIR_FIELDS),):
         getattr(e, count)[None] = int(snap[count])
         _load(getattr(e, rows), snap[rows])
         for name in names:
@@ -341,13 +252,6 @@ def restore(e, snap: dict[str, np.ndarray]) -> None:
             arr[:k] = src[:k]
             _load(f, arr)
     _load(e.trow_start, np.asarray(snap["trow_start"], np.int32))
-    cc, cand = np.asarray(snap["tri_cand_count"]), np.asarray(snap["tri_cand"])
-    dst = e.tri_cand.to_numpy()
-    if dst.shape[0] == cand.shape[0]:
-        k = min(dst.shape[1], cand.shape[1])
-        dst[:, :k] = cand[:, :k]
-        _load(e.tri_cand, dst)
-        _load(e.tri_cand_count, cc.astype(np.int32))
     for name in bonds_mod.BOND_STATE_FIELDS:
         if name in snap:
             _load(getattr(e, name), _books(getattr(e, name), snap[name]))

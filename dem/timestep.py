@@ -39,9 +39,7 @@ def _mode_step(law, m_eff: float, r_eff: float, delta: float, friction: bool) ->
 def reference_speed(model: Model, gravity) -> float:
     """Speed (m/s) at which contacts are assumed to be hit when estimating the step."""
     vb = float(np.linalg.norm(model.velocity, axis=1).max()) if model.n_balls else 0.0
-    w = model.walls
-    vw = max([0.0] + [float(np.linalg.norm(v)) for v in
-                      list(w.plane_velocity) + list(w.cyl_velocity) + list(w.mesh_velocity)])
+    vw = max([0.0] + [float(np.linalg.norm(v)) for v in model.walls.velocity])
     g = float(np.linalg.norm(gravity))
     lo, hi = model.domain(pad=0.0)
     fall = math.sqrt(2.0 * g * float(np.max(hi - lo))) if g > 0 else 0.0
@@ -55,8 +53,7 @@ def critical_step(model: Model, gravity, speed: float | None = None) -> float:
     speed = reference_speed(model, gravity) if speed is None else speed
     speed = max(speed, 1e-6)
     table = model.materials
-    wall_mats = set(int(m) for m in np.concatenate([model.walls.plane_material, model.walls.cyl_material,
-                                                    model.walls.mesh_material]))
+    wall_mats = set(int(m) for m in model.walls.material)
     ball_mats = sorted(set(int(m) for m in model.material))
     best = math.inf
     for a in ball_mats:

@@ -311,3 +311,24 @@ def test_wall_meshes_of_planes_cylinders_and_stl_files():
     tris = m.walls.mesh_triangles[m.walls.mesh_of_triangle == m.walls.local_index[g]]
     w = walls["grain"]
     assert np.allclose(w.vertices[w.faces], tris)
+
+
+def test_a_cylinder_is_drawn_at_its_radius_now():
+    """A cylinder whose radius moves (radial velocity, servo) is drawn at the radius of
+    the snapshot, not at its starting one; its axis point and length stay."""
+    from dem import Material, SceneBuilder, Settings, Simulation
+    from app.viewer.snapshot import Capturer, scene_info
+    b = SceneBuilder()
+    b.add_material(Material("m", model="hertz", youngs_modulus=1e8, poisson_ratio=0.25, density=2600.0))
+    b.add_ball(1e-3, [0, 0, 2e-3], material="m")
+    b.add_cylinder([0, 0, 0], [0, 0, 1], 4e-3, "m", inside=True, length=6e-3, name="mould")
+    sim = Simulation(b.finalize(), Settings(gravity=(0, 0, 0)))
+    info = scene_info(sim)
+    sim.walls["mould"].radial_velocity = 0.5
+    sim.run(steps=200)
+    radius = sim.walls["mould"].radius
+    assert radius > 4e-3 + 1e-5
+    frame = compose(info, Capturer(sim, raw=False)(), DisplayOptions())
+    (w,) = frame.walls
+    assert np.allclose(np.hypot(w.vertices[:, 0], w.vertices[:, 1]), radius, rtol=1e-12)
+    assert np.isclose(w.vertices[:, 2].min(), 0.0) and np.isclose(w.vertices[:, 2].max(), 6e-3)

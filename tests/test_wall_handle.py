@@ -214,3 +214,30 @@ def test_servo_from_a_scene_file(tmp_path):
     path.write_text(SCENE % ", stifness = 2")
     with pytest.raises(ConfigError, match=r"walls\[1\]\.servo\.stifness"):
         scenefile.load(str(path))
+
+
+def test_every_way_of_setting_a_wall_speed_fits_the_automatic_step():
+    """``Simulation.set_wall_velocity`` and the handle share one rule: an automatic step
+    shrinks to safety × the critical step of an impact at the reference speed plus the
+    wall's new speed (the Hertz step falls as speed^(-1/5)); a slower wall keeps it."""
+    from dem.timestep import critical_step, reference_speed
+    u = 20.0
+    steps = []
+    for how in ("simulation", "handle"):
+        b = _builder()
+        b.add_ball(R, [0, 0, R + 1e-3])
+        b.add_plane([0, 0, 0], [0, 0, 1], name="piston")
+        model = b.finalize()
+        sim = Simulation(model, Settings(gravity=(0, 0, -9.81)))
+        dt0 = sim.dt
+        if how == "simulation":
+            sim.set_wall_velocity("piston", [0, 0, u])
+        else:
+            sim.walls["piston"].velocity = [0, 0, u]
+        want = sim.settings.safety * critical_step(model, sim.gravity, reference_speed(model, sim.gravity) + u)
+        assert want < 0.6 * dt0
+        assert sim.dt == pytest.approx(want, rel=1e-12)
+        sim.set_wall_velocity("piston", [0, 0, 1.0])
+        assert sim.dt == pytest.approx(want, rel=1e-12)
+        steps.append(sim.dt)
+    assert steps[0] == steps[1]

@@ -27,7 +27,10 @@ def field_bytes(engine) -> int:
     """Bytes held by the engine's Taichi fields (all tables at their capacity)."""
     import taichi as ti
     total = 0
-    for v in vars(engine).values():
+    walls = getattr(engine, "walls", None)
+    # the engine's own fields, the walls' container and its kind groups
+    holders = [engine] + ([walls, *walls.groups] if walls is not None else [])
+    for v in (v for h in holders for v in vars(h).values()):
         if isinstance(v, (ti.Field, ti.lang.matrix.MatrixField)):
             n = int(np.prod(v.shape)) if v.shape else 1
             per = 4 if v.dtype in (ti.f32, ti.i32) else 8

@@ -368,6 +368,10 @@ def compose(info: SceneInfo, snap: Snapshot, opt: DisplayOptions) -> Frame:
     if opt.walls:
         for g, w in enumerate(info.walls):
             off = snap.wall_offset[g] if g < len(snap.wall_offset) else np.zeros(3)
+            radii = getattr(snap, "wall_radius", None)
+            if radii is not None and g < len(radii):
+                # drawn at its radius now (a servo-driven cylinder); kept until it changes
+                w = info.walls[g] = w.at_radius(float(radii[g]))
             faces = w.faces
             if opt.section:
                 n, o = opt.plane(info)

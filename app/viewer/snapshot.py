@@ -38,10 +38,21 @@ BOND_STATES = {BOND_INTACT: "intact", BOND_TENSION: "broken in tension", BOND_SH
 class WallInfo:
     """A wall's surface at time zero (world coordinates) and what moves it."""
     name: str
-    kind: str            # plane | cylinder | mesh
+    kind: str            # plane | cylinder | mesh | a registered kind
     local: int           # index within its kind
     vertices: np.ndarray
     faces: np.ndarray
+    radius: float | None = None      # a radial wall's radius the vertices are drawn at (m)
+    redraw: object = None            # radius (m) → (vertices, faces) at time zero, radial walls
+
+    def at_radius(self, radius: float) -> "WallInfo":
+        """This wall drawn at ``radius`` (m): a servo or a radial velocity moves a cylinder's
+        radius, which the viewer shows (the drawing is cached until the radius changes)."""
+        if self.redraw is None or radius is None or not np.isfinite(radius) or radius == self.radius:
+            return self
+        v, f = self.redraw(radius)
+        return WallInfo(self.name, self.kind, self.local, np.asarray(v, float), np.asarray(f, np.uint32), radius,
+                        self.redraw)
 
 
 @dataclass
@@ -106,6 +117,7 @@ class Snapshot:
     velocity: np.ndarray
     contacts: Mapping
     wall_offset: np.ndarray
+    wall_radius: np.ndarray | None = None    # per wall, a radial wall's radius now (m; nan: none)
     clumps: ClumpState | None = None
     bonds: BondState | None = None
     history_rows: list = field(default_factory=list)
@@ -147,8 +159,9 @@ class LazyContacts(Mapping):
         return len(self._get())
 
 
-_RAW_FIELDS = ("n_pairs", "row_start", "nbr", "pair_force", "n_wall_entries", "wrow_start", "went_force",
-               "went_branch", "went_wall", "pos", "vel", "radius")
+_RAW_FIELDS = ("n_pairs", "row_start", "nbr", "pair_force", "pos", "vel", "radius")
+# of the walls' container (``engine.walls``)
+_RAW_WALL_FIELDS = ("n_wall_entries", "wrow_start", "went_force", "went_branch", "went_wall")
 
 
 def raw_state(e, cache: dict | None = None) -> dict | None:
@@ -156,7 +169,8 @@ def raw_state(e, cache: dict | None = None) -> dict | None:
     engine's storage order (a few memory copies; None if the engine has other tables).
     ``derive(raw)`` turns them into scene-order positions and ``Engine.contacts()``-style
     contacts; ``Capturer`` checks once per scene that both agree with the engine's API."""
-    if not all(hasattr(e, k) for k in _RAW_FIELDS):
+    if not all(hasattr(e, k) for k in _RAW_FIELDS) or not all(hasattr(getattr(e, "walls", None), k)
+                                                              for k in _RAW_WALL_FIELDS):
         return None
     if getattr(getattr(e, "features", None), "bonds", False):
         return None          # bonds add their own contacts and hide the pairs they replace
@@ -175,11 +189,11 @@ def raw_state(e, cache: dict | None = None) -> dict | None:
             cache.update(key=key, static=static)
     raw = {"pos": e.pos.to_numpy()[:n], "vel": e.vel.to_numpy()[:n], **static,
            "row_start": e.row_start.to_numpy()[: n + 1], "nbr": e.nbr.to_numpy()[:npairs],
-           "pair_force": pairtable.to_numpy(e.pair_force, npairs), "n_wall_entries": int(e.n_wall_entries[None])}
+           "pair_force": pairtable.to_numpy(e.pair_force, npairs), "n_wall_entries": int(e.walls.n_wall_entries[None])}
     nw = raw["n_wall_entries"]
     if nw:
-        raw.update(wrow_start=e.wrow_start.to_numpy()[: n + 1], went_force=e.went_force.to_numpy()[:nw],
-                   went_branch=e.went_branch.to_numpy()[:nw], went_wall=e.went_wall.to_numpy()[:nw])
+        raw.update(wrow_start=e.walls.wrow_start.to_numpy()[: n + 1], went_force=e.walls.went_force.to_numpy()[:nw],
+                   went_branch=e.walls.went_branch.to_numpy()[:nw], went_wall=e.walls.went_wall.to_numpy()[:nw])
     return raw
 
 
@@ -243,57 +257,45 @@ def _same(a: dict, b) -> bool:
 
 
 def _wall_refs(sim) -> np.ndarray:
-    """Reference point of every wall (global index), from the engine's moving fields."""
-    w, e = sim.model.walls, sim.engine
-    out = np.zeros((w.count, 3))
-    npl, ncy, nme = len(w.plane_point), len(w.cyl_point), len(w.mesh_origin)
-    pp = e.plane_point.to_numpy()[:npl] if npl else None
-    cp = e.cyl_point.to_numpy()[:ncy] if ncy else None
-    md = e.mesh_disp.to_numpy()[:nme] if nme else None
-    for g, (kind, k) in enumerate(zip(w.kinds, w.local_index)):
-        out[g] = {"plane": pp, "cylinder": cp, "mesh": md}[kind][k]
-    return out
+    """Reference point of every wall (global index) now, through the wall handles."""
+    return np.array([h.position for h in sim.walls], float).reshape(-1, 3)
+
+
+def _wall_radii(sim) -> np.ndarray:
+    """Radius of every radial wall now (m), nan for the others."""
+    return np.array([h.radius if h._kind.radial else np.nan for h in sim.walls], float)
+
+
+def _kinds(model) -> list:
+    from dem.walls import registry
+    return [registry.get(k) for k in model.walls.kinds]
 
 
 def _wall_refs0(model) -> np.ndarray:
+    from dem.walls import registry
     w = model.walls
     out = np.zeros((w.count, 3))
     for g, (kind, k) in enumerate(zip(w.kinds, w.local_index)):
-        out[g] = {"plane": lambda: w.plane_point[k], "cylinder": lambda: w.cyl_point[k],
-                  "mesh": lambda: np.zeros(3)}[kind]()
+        out[g] = registry.get(kind).reference(w.tables[kind], k)
     return out
 
 
 def wall_meshes(model) -> list[WallInfo]:
-    """Surface meshes of the model's walls at time zero (planes as patches over the domain,
-    unbounded cylinders over the domain's extent along their axis)."""
+    """Surface meshes of the model's walls at time zero, as each wall kind draws itself
+    (``WallKind.surface``: planes as patches over the domain, unbounded cylinders over the
+    domain's extent along their axis)."""
+    from dem.walls import registry
     w = model.walls
     lo, hi = model.domain(pad=0.0)
-    center = 0.5 * (lo + hi)
-    size = max(float(np.linalg.norm(hi - lo)), 1e-9)
-    corners = np.array(np.meshgrid(*zip(lo, hi), indexing="ij")).reshape(3, -1).T
     out = []
     for g, (kind, k) in enumerate(zip(w.kinds, w.local_index)):
-        if kind == "plane":
-            # half-width: 0.6 × the larger in-plane extent of the domain's box
-            e1, e2 = geometry._basis(w.plane_normal[k])
-            span = max(float(np.ptp(corners @ e1)), float(np.ptp(corners @ e2)), 1e-3 * size)
-            v, f = geometry.plane_patch(w.plane_point[k], w.plane_normal[k], center, 0.6 * span)
-            v = v + w.plane_point[k]
-        elif kind == "cylinder":
-            p, a = np.asarray(w.cyl_point[k], float), np.asarray(w.cyl_axis[k], float)
-            length = float(w.cyl_length[k])
-            if np.isfinite(length):
-                start, stop = 0.0, length
-            else:
-                h = (corners - p) @ (a / np.linalg.norm(a))
-                start, stop = float(h.min()), float(h.max())
-            v, f = geometry.cylinder_tube(a, float(w.cyl_radius[k]), start, stop)
-            v = v + p
-        else:
-            tris = w.mesh_triangles[w.mesh_of_triangle == k]
-            v, f = geometry.triangles_mesh(tris)
-        out.append(WallInfo(w.names[g], kind, int(k), np.asarray(v, float), np.asarray(f, np.uint32)))
+        wk, table = registry.get(kind), w.tables[kind]
+        v, f = wk.surface(table, k, lo, hi)
+        radius = redraw = None
+        if wk.radial:
+            radius = float(table[wk.radius_key][k])
+            redraw = (lambda r, wk=wk, table=table, k=k: wk.surface(table, k, lo, hi, radius=r))
+        out.append(WallInfo(w.names[g], kind, int(k), np.asarray(v, float), np.asarray(f, np.uint32), radius, redraw))
     return out
 
 
@@ -380,6 +382,7 @@ class Capturer:
         self.checked = False
         self._cache: dict = {}
         self.refs0 = _wall_refs0(sim.model)
+        self.radial = any(registry_kind.radial for registry_kind in _kinds(sim.model))
         self.rows_sent = 0
         self.extras_fn = extras_fn or read_extras
         self.seconds = 0.0   # time spent capturing (on the simulation thread)
@@ -422,7 +425,7 @@ class Capturer:
         self.rows_sent = n
         snap = Snapshot(step=int(sim.step_count), time=float(sim.time), dt=float(sim.dt),
                         position=np.asarray(pos, float), velocity=np.asarray(vel, float), contacts=contacts,
-                        wall_offset=_wall_refs(sim) - self.refs0,
+                        wall_offset=_wall_refs(sim) - self.refs0, wall_radius=self._radii(sim),
                         clumps=extras.get("clumps"), bonds=extras.get("bonds"), history_rows=new, state=state,
                         message=message, done=done, total=total, rate=rate)
         took = _time.perf_counter() - t0
@@ -431,6 +434,9 @@ class Capturer:
         del self.durations[:-1000]
         self.count += 1
         return snap
+
+    def _radii(self, sim):
+        return _wall_radii(sim) if self.radial else None
 
     def reset_history(self) -> None:
         self.rows_sent = 0

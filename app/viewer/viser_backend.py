@@ -422,7 +422,8 @@ class ViserViewer(Viewer):
                 self._remove(name)
                 self._wall_faces.pop(name, None)
                 continue
-            key = hash(w.faces.tobytes())
+            # its faces (a section plane hides some) and first vertex (a cylinder's radius moves it)
+            key = (hash(w.faces.tobytes()), w.vertices[:1].tobytes())
             h = self._handles.get(name)
             if h is None or self._wall_faces.get(name) != key:
                 color, opacity = WALL_STYLE.get(w.kind, WALL_STYLE["mesh"])

@@ -1,11 +1,13 @@
-"""Walls: per-kind geometry (``plane``, ``cylinder``, ``mesh``), the public handle
-``Simulation.walls`` (``handle``) and the servo controller (``servo``).
+"""Walls: one module per wall kind (``plane``, ``cylinder``, ``mesh``), each declaring its
+scene-file keys, model arrays, drawing and engine group (fields and Taichi functions), and
+registering itself (``registry``); the public handle ``Simulation.walls`` (``handle``) and
+the servo controller (``servo``).
 
-The engine's kernels still dispatch on the kind numbers (0 plane, 1 cylinder, 2 mesh) in
-``dem.forces.wall_geometry`` and its neighbours; the kind modules hold the geometry those
-branches call, so a new kind is a new module plus a branch in each of those places.
+Importing this package does not start Taichi: a kind's Taichi code is built when an engine
+asks for its group (``WallKind.engine_group``). A new kind is one module that subclasses
+``registry.WallKind`` and ``group.WallGroup`` and calls ``registry.register``.
 """
-from .mesh import closest_on_triangle
-from .cylinder import cylinder_contact
+from . import registry
+from . import plane, cylinder, mesh  # noqa: F401  (the built-in kinds register themselves)
 
-__all__ = ["closest_on_triangle", "cylinder_contact"]
+__all__ = ["registry"]

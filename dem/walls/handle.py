@@ -12,8 +12,8 @@ import math
 
 import numpy as np
 
-from ..builder import _vec3
 from ..errors import ConfigError
+from . import registry
 from .cylinder import UNBOUNDED
 
 
@@ -21,8 +21,8 @@ def wall_contacts(engine) -> dict[str, np.ndarray]:
     """Per wall: touching balls (count), Σ of their normal stiffnesses (N/m) and, for
     cylinders, the total radial force (N) (``WallKernels.compute_wall_contacts``)."""
     engine.compute_wall_contacts()
-    return {"count": engine.wall_contact_count.to_numpy(), "stiffness": engine.wall_stiffness_sum.to_numpy(),
-            "radial": engine.wall_radial_force.to_numpy()}
+    return {"count": engine.walls.wall_contact_count.to_numpy(), "stiffness": engine.walls.wall_stiffness_sum.to_numpy(),
+            "radial": engine.walls.wall_radial_force.to_numpy()}
 
 
 class WallHandle:
@@ -33,8 +33,10 @@ class WallHandle:
         self.index = int(index)
         w = sim.model.walls
         self.name = w.names[self.index]
-        self.kind = w.kinds[self.index]          # "plane" | "cylinder" | "mesh"
+        self.kind = w.kinds[self.index]          # "plane" | "cylinder" | "mesh" | a registered kind
+        self._kind = registry.get(self.kind)
         self._local = w.local_index[self.index]
+        self._table = w.tables[self.kind]
 
     def __repr__(self) -> str:
         return f"WallHandle({self.name!r}, kind={self.kind!r})"
@@ -54,70 +56,70 @@ class WallHandle:
 
     @velocity.setter
     def velocity(self, value) -> None:
-        v = _vec3(value, f"walls.{self.name}.velocity", "m/s")
-        self.fit_step(float(np.linalg.norm(v)))
-        self._sim.set_wall_velocity(self.index, v.tolist())
+        self._sim.set_wall_velocity(self.index, value)
 
     def fit_step(self, speed: float) -> None:
-        """Shrink an automatic time step to safety × the critical step of contacts hit at
-        the scene's reference speed plus ``speed`` (m/s) of this wall: the step chosen at
-        the start only knew the walls' initial speeds."""
-        sim, ws = self._sim, self._sim.walls
-        if sim.auto_dt and speed > ws.fitted_speed:
-            from ..timestep import critical_step, reference_speed
-            ws.fitted_speed = speed
-            crit = critical_step(sim.model, sim.gravity, reference_speed(sim.model, sim.gravity) + speed)
-            sim.dt = min(sim.dt, sim.settings.safety * crit)
+        """Shrink an automatic time step for a wall speed of ``speed`` (m/s): see
+        ``Simulation.fit_step_to_wall_speed``."""
+        self._sim.fit_step_to_wall_speed(speed)
 
-    def _cylinder(self, what: str) -> None:
-        if self.kind != "cylinder":
+    def _group(self):
+        return self._sim.engine.walls.group(self.index)[0]
+
+    def _radial(self, what: str) -> None:
+        if not self._kind.radial:
             raise ConfigError(f"walls.{self.name}.{what}", self.kind, "only cylinder walls have one")
+
+    def _geometry(self, what: str):
+        geo = getattr(self._kind, "geometry", lambda t, k: {})(self._table, self._local)
+        if what not in geo:
+            raise ConfigError(f"walls.{self.name}.{what}", self.kind,
+                              f"only {'cylinder' if what != 'normal' else 'plane'} walls have one")
+        return geo[what]
 
     @property
     def radius(self) -> float:
         """Current radius of a cylinder (m)."""
-        self._cylinder("radius")
-        return float(self._sim.engine.cyl_radius[self._local])
+        self._radial("radius")
+        grp = self._group()
+        return float(getattr(grp, grp.radius_field)[self._local])
 
     @property
     def length(self) -> float:
         """Length of a cylinder along its axis (m; inf when unbounded)."""
-        self._cylinder("length")
-        return float(self._sim.model.walls.cyl_length[self._local])
+        return float(self._geometry("length"))
 
     @property
     def axis(self) -> np.ndarray:
         """Unit axis of a cylinder."""
-        self._cylinder("axis")
-        return np.asarray(self._sim.model.walls.cyl_axis[self._local], float)
+        return np.asarray(self._geometry("axis"), float)
 
     @property
     def inside(self) -> bool:
         """Whether the balls are inside the cylinder."""
-        self._cylinder("inside")
-        return bool(self._sim.model.walls.cyl_inside[self._local])
+        return bool(self._geometry("inside"))
 
     @property
     def radial_velocity(self) -> float:
         """Rate of change of a cylinder's radius (m/s; > 0 grows)."""
-        self._cylinder("radial_velocity")
-        return float(self._sim.engine.cyl_radial_velocity[self._local])
+        self._radial("radial_velocity")
+        grp = self._group()
+        return float(getattr(grp, grp.radial_velocity_field)[self._local])
 
     @radial_velocity.setter
     def radial_velocity(self, value: float) -> None:
-        self._cylinder("radial_velocity")
+        self._radial("radial_velocity")
         v = float(value)
         if not math.isfinite(v):
             raise ConfigError(f"walls.{self.name}.radial_velocity", value, "must be a finite number (m/s)")
         self.fit_step(abs(v))
-        self._sim.engine.cyl_radial_velocity[self._local] = v
+        grp = self._group()
+        getattr(grp, grp.radial_velocity_field)[self._local] = v
 
     @property
     def normal(self) -> np.ndarray:
         """Unit normal of a plane, towards its balls."""
-        if self.kind != "plane":
-            raise ConfigError(f"walls.{self.name}.normal", self.kind, "only plane walls have one")
-        return np.asarray(self._sim.model.walls.plane_normal[self._local], float)
+        return np.asarray(self._geometry("normal"), float)
 
     @property
     def lateral_area(self) -> float:
@@ -157,7 +159,7 @@ class WallHandle:
     def radial_force(self) -> float:
         """A cylinder's total radial force (N): the sum of the radial components of the
         balls' pushes, positive when they press it (outwards for an inside cylinder)."""
-        self._cylinder("radial_force")
+        self._radial("radial_force")
         return float(self._contacts()["radial"][self.index])
 
     @property
@@ -191,7 +193,6 @@ class WallSet:
     def __init__(self, sim):
         self._sim = sim
         self._handles = [WallHandle(sim, g) for g in range(sim.model.walls.count)]
-        self.fitted_speed = 0.0     # the largest wall speed (m/s) the time step was fitted to
 
     def __getitem__(self, key) -> WallHandle:
         try:

@@ -55,7 +55,8 @@ def validate(kind: str, length: float, where: str, stress=None, force=None, radi
     if area is not None:
         out["area"] = _number(area, f"{where}.area", "m²")
     if mode == "radial_stress":
-        if kind != "cylinder":
+        from . import registry
+        if not registry.get(kind).radial:
             raise ConfigError(f"{where}.radial_stress", target, f"only a cylinder wall holds a radial stress (this is a {kind})")
         if direction is not None:
             raise ConfigError(f"{where}.direction", direction, "a radial servo moves the radius; leave direction out")
@@ -86,7 +87,7 @@ class Servo:
 
     def __init__(self, wall, **keys):
         sim = wall._sim
-        length = float(sim.model.walls.cyl_length[wall._local]) if wall.kind == "cylinder" else math.inf
+        length = wall.length if wall._kind.radial else math.inf
         spec = validate(wall.kind, length, f"walls.{wall.name}.servo", **keys)
         self.wall = wall
         self.mode = spec["mode"]
