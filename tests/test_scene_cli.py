@@ -215,3 +215,17 @@ def test_help_gives_each_default_once(capsys):
     for line in lines:
         assert not ("(default: none)" in line and line.count("default") > 1), line
         assert "(default: required)" not in line, line
+
+
+def test_a_key_of_another_wall_kind_is_named_with_the_kinds_own(tmp_path, capsys):
+    """The [[walls]] schema is the union of the registered kinds' keys; a plane given a
+    cylinder's radius is an error naming the key and listing the plane's keys (exit 2)."""
+    path = tmp_path / "scene.toml"
+    path.write_text(BASE.format(sim="", mat="", ball_mat="glass", radius="0.01", normal="[0.0, 0.0, 1.0]")
+                    + "radius = 0.05\n")
+    code = main(["run", str(path), "--out", str(tmp_path / "run"), "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1, err
+    assert "walls[0].radius = 0.05: not a plane-wall key; allowed: type, name, material, velocity, servo, point, normal" \
+        in err[0]
+    assert not (tmp_path / "run").exists()
