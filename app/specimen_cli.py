@@ -1,6 +1,8 @@
 """``mastic specimen ...``: virtual specimens of asphalt mixtures.
 
   mastic specimen gradation NAME|FILE.toml [--cut-size M] [--png F] [--json]
+  mastic specimen make CONFIG.toml --out DIR     (app/specimen_make.py)
+  mastic specimen report FILE.npz [--json]
 
 A sub-command is a function ``add(group)`` that adds its parser to the ``specimen`` group and
 sets ``func`` (``func(args) -> exit code``); list it in ``SUBCOMMANDS``. Handlers import what
@@ -224,8 +226,14 @@ def _add_gradation(group) -> None:
     g.set_defaults(func=_gradation)
 
 
-#: the ``specimen`` group's sub-commands (``make`` and ``report`` are to come)
-SUBCOMMANDS = [_add_gradation]
+def _add_make(group) -> None:
+    from .specimen_make import add_make, add_report
+    add_make(group)
+    add_report(group)
+
+
+#: the ``specimen`` group's sub-commands
+SUBCOMMANDS = [_add_gradation, _add_make]
 
 
 def add_subcommand(sub) -> argparse.ArgumentParser:

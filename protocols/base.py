@@ -238,7 +238,8 @@ class ProtocolResult:
     further tables (``<name>.csv``); figures: plots (name → a matplotlib ``Figure`` or a
     callable returning one, ``<name>.png``); run: the engine's figures (steps, simulated and
     wall time, particle-steps per second, versions; ``dem.rundir.summary``); stopped_by: the
-    stop criterion that ended the run.
+    stop criterion that ended the run; files: further files (file name → a function that
+    writes it at the path it is given, such as a specimen's .npz).
     """
     protocol: str
     config: dict
@@ -248,6 +249,7 @@ class ProtocolResult:
     figures: dict[str, object] = field(default_factory=dict)
     run: dict = field(default_factory=dict)
     stopped_by: str = ""
+    files: dict[str, Callable[[str], object]] = field(default_factory=dict)
 
     def result_json(self) -> dict:
         return {"protocol": self.protocol, "stopped_by": self.stopped_by, "summary": self.summary, **self.run}
@@ -262,6 +264,12 @@ class ProtocolResult:
         plots = {_check_name(n, f"{self.protocol}.figures") for n in self.figures}
         if "history" in names:
             raise ConfigError(f"{self.protocol}.tables", "history", "is the history table itself; use another name")
+        for f in self.files:
+            stem, dot, ext = f.rpartition(".")
+            _check_name(stem, f"{self.protocol}.files")
+            if not dot or ext not in ("npz", "json", "txt") or f"{stem}.csv" in names or stem in plots:
+                raise ConfigError(f"{self.protocol}.files", f, "must be <stem>.npz, .json or .txt, "
+                                  "not the name of a table or plot")
         with RunDirectory(out, overwrite, protect=protect) as rd:
             rd.write_text("config.toml", tomli_w.dumps({self.protocol: toml_ready(self.config)}))
             rd.write_json("result.json", self.result_json())
@@ -273,6 +281,8 @@ class ProtocolResult:
                 fig = self.figures[name]
                 fig = fig() if callable(fig) else fig
                 fig.savefig(rd.path(f"{name}.png"), format="png", dpi=110)
+            for name in sorted(self.files):
+                self.files[name](rd.path(name))
             return rd.commit(command="protocol", protocol=self.protocol)
 
     @classmethod
