@@ -48,6 +48,8 @@ __all__ = ["Specimen", "SpecimenError", "Mould", "SECTIONS", "MOULD_PRESETS", "F
            "report"]
 
 FORMAT = "mastic-specimen"
+#: arrays of a clump template in a specimen file (``template<k>_<field>``)
+TEMPLATE_FIELDS = ("centres", "radii", "volume", "principal_moments", "vertices", "faces")
 FORMAT_VERSION = 1
 
 #: mould presets: diameter × height (m) of the usual laboratory cylinders
@@ -81,7 +83,14 @@ SECTIONS: dict[str, dict[str, Key]] = {
         "width": Key("float", 0.100, "m", "inner width of a prism mould (y)", min=0.0, min_open=True),
     },
     "particles": {
-        "shape": Key("str", "sphere", "-", "stone shape (clumps come later)", ("sphere",)),
+        "shape": Key("str", "sphere", "-", "stone shape: spheres, or rigid clumps of random convex polyhedra or "
+                     "ellipsoids (shapes), sized by the sieve criterion of shapes.sieve", ("sphere", "polyhedron",
+                                                                                           "ellipsoid")),
+        "templates": Key("int", 3, "-", "number of different clump shapes, drawn from the seed", min=1),
+        "n_vertices": Key("int", 14, "-", "vertices of a random polyhedron", min=4),
+        "elongation": Key("float", 0.7, "-", "Zingg ratio I/L of the clump shapes", min=0.0, max=1.0, min_open=True),
+        "flatness": Key("float", 0.7, "-", "Zingg ratio S/I of the clump shapes", min=0.0, max=1.0, min_open=True),
+        "spheres_per_clump": Key("int", 8, "-", "member spheres filling each clump shape", min=1),
         "route": Key("str", "direct", "-", "direct generation (replacement of base balls comes later)", ("direct",)),
         "youngs_modulus": Key("float", 5.5e10, "Pa", "Young's modulus of the stones (limestone ≈ 50–70 GPa)",
                               min=0.0, min_open=True),
@@ -325,8 +334,14 @@ class Specimen(Protocol):
         b.add_material(Material("steel", model="hertz", youngs_modulus=2.0e11, poisson_ratio=0.3,
                                 friction=part["wall_friction"], restitution=part["restitution"]))
         b.set_pair("stone", "steel", friction=part["wall_friction"])
-        radii = 0.5 * p["diameters"]
-        b.add_balls(radii, p["centres"], material="stone")
+        cl = p["clumps"]
+        if cl is None:
+            b.add_balls(0.5 * p["diameters"], p["centres"], material="stone")
+        else:
+            from dem.clumps import random_quaternions
+            quats = random_quaternions(len(p["centres"]), np.random.default_rng([c["seed"], 3]))
+            for x, q, w, sc in zip(p["centres"], quats, cl["which"], cl["scale"]):
+                b.add_clump(cl["templates"][w], x, q, material="stone", scale=float(sc))
         top = p["cloud_height"]
         b.add_plane([0, 0, 0], [0, 0, 1], "steel", name="base")
         b.add_plane([0, 0, top], [0, 0, -1], "steel", name="platen")
@@ -342,8 +357,7 @@ class Specimen(Protocol):
         settings = Settings(dt="auto", safety=comp["safety"], gravity=(0.0, 0.0, -9.81),
                             local_damping=comp["local_damping"], deterministic=c["deterministic"])
         sim = Simulation(b.finalize(), settings)
-        self.mass = float(np.sum(b.ball_spheres()[1] ** 3) * 4.0 / 3.0 * math.pi
-                          * c["mix"]["aggregate_density"] * comp["density_scaling"])
+        self.mass = p["solid_volume"] * c["mix"]["aggregate_density"] * comp["density_scaling"]     # kg
         self._figures = {}
         recs = [Recorder("compaction:height", ["compaction:height"], lambda s: [self.height(s)]),
                 Recorder("compaction:platen_stress", ["compaction:platen_stress"], lambda s: [self.platen_stress(s)]),
@@ -368,20 +382,30 @@ class Specimen(Protocol):
         return float(sim.walls["platen"].force[2]) / self.plan["mould"].area
 
     def unbalanced_ratio(self, sim) -> float:
-        """Mean unbalanced force (contacts and gravity) over the mean contact force (-);
-        inf with no contact."""
+        """Mean unbalanced force (contacts and gravity) on a stone over the mean contact
+        force (-); inf with no contact. A clump is one stone: its members' forces summed."""
         def read():
             b = sim.engine.ball_arrays()
             c = sim.engine.contacts()
-            n = len(b["radius"])
             if len(c["i"]) == 0:
                 return math.inf
-            net = np.tile(sim.gravity, (n, 1)) * b["mass"][:, None]
-            np.add.at(net, c["i"], c["force"])
+            n = len(b["radius"])
+            owner = sim.model.clumps.ball_clump if sim.model.n_clumps else -np.ones(n, int)
+            body = np.where(owner >= 0, n + owner, np.arange(n))
+            mass = np.concatenate([np.where(owner >= 0, 0.0, b["mass"]), sim.model.clumps.mass[:sim.model.n_clumps]])
+            net = mass[:, None] * sim.gravity[None, :]
+            np.add.at(net, body[c["i"]], c["force"])
             pair = c["j"] >= 0
-            np.add.at(net, c["j"][pair], -c["force"][pair])
-            return float(np.mean(np.linalg.norm(net, axis=1)) / np.mean(np.linalg.norm(c["force"], axis=1)))
+            np.add.at(net, body[c["j"][pair]], -c["force"][pair])
+            stones = np.concatenate([owner < 0, np.ones(sim.model.n_clumps, bool)])
+            return float(np.mean(np.linalg.norm(net[stones], axis=1)) / np.mean(np.linalg.norm(c["force"], axis=1)))
         return sim._read("specimen_unbalanced", read)
+
+    def stone_centres(self, sim) -> np.ndarray:
+        """Centres (m) of the stones: balls, or clumps' centroids."""
+        if sim.model.n_clumps:
+            return sim.engine.clump_arrays()["position"]
+        return sim.engine.ball_arrays()["position"]
 
     def specific_kinetic_energy(self, sim) -> float:
         """Kinetic energy of the stones per kilogram (J/kg)."""
@@ -471,35 +495,44 @@ class Specimen(Protocol):
                                 f"{self.config['compaction']['max_steps']} (phase {self.phase}, platen at "
                                 f"{self.height(self.sim) * 1e3:.3f} mm of {self.plan['target_height'] * 1e3:.3f} mm); "
                                 "raise max_steps or the limits")
-        b = self.sim.engine.ball_arrays()
+        x = self.stone_centres(self.sim)
         mould = self.plan["mould"]
         # a stone pressed into a wall touches it; one whose centre is beyond a wall has left
-        out = mould.penetration(b["position"], np.zeros(len(b["radius"])), self.height(self.sim)) > 0
+        out = mould.penetration(x, np.zeros(len(x)), self.height(self.sim)) > 0
         if out.any():
             i = int(np.flatnonzero(out)[0])
-            raise SpecimenError(f"specimen: {int(out.sum())} stones ended outside the mould (ball {i}'s centre at "
-                                f"{np.round(b['position'][i] * 1e3, 2).tolist()} mm); they are not deleted: "
+            raise SpecimenError(f"specimen: {int(out.sum())} stones ended outside the mould (stone {i}'s centre at "
+                                f"{np.round(x[i] * 1e3, 2).tolist()} mm); they are not deleted: "
                                 "lower compaction.max_speed or raise max_steps")
         return res
 
     # ---- results -----------------------------------------------------------------------
     def specimen_data(self, sim) -> dict:
         """Arrays and header of the finished specimen (see ``write_specimen``)."""
-        b = sim.engine.ball_arrays()
-        return {"header": self.header(sim), "position": b["position"], "radius": b["radius"]}
+        if not sim.model.n_clumps:
+            b = sim.engine.ball_arrays()
+            return {"header": self.header(sim), "position": b["position"], "radius": b["radius"]}
+        cl, ca = self.plan["clumps"], sim.engine.clump_arrays()
+        out = {"header": self.header(sim), "position": ca["position"], "radius": 0.5 * self.plan["diameters"],
+               # the plan's template of each stone (the builder numbers templates by first use)
+               "orientation": ca["orientation"], "scale": ca["scale"], "template": cl["which"]}
+        for k, t in enumerate(cl["templates"]):
+            for f in TEMPLATE_FIELDS:
+                out[f"template{k}_{f}"] = np.asarray(getattr(t, f), float if f != "faces" else np.int64)
+        return out
 
     def volumetrics(self, sim) -> dict:
         """Volumetrics of the specimen now (``protocols.volumetrics.specimen_volumetrics``):
         the stones' exact solid volume over the mould volume below the platen, and the DEM
         porosity (``Simulation.measure``: a jittered lattice, overlaps counted once)."""
         from protocols.volumetrics import specimen_volumetrics
-        b = sim.engine.ball_arrays()
         mould, p = self.plan["mould"], self.plan
         h = self.height(sim)
-        vol = specimen_volumetrics(float(sphere_volumes(2 * b["radius"]).sum()), mould.area * h, p["mix"],
-                                   p["passing_at_cut"])
-        vol.update({"target_coarse_volume_fraction": p["target_coarse_fraction"],
-                    "dem_porosity": float(sim.measure(mould_region(mould, h))["porosity"]), "height": h})
+        # rigid stones keep their volume: the spheres' 4/3 π r³, the clumps' true shapes
+        vol = specimen_volumetrics(p["solid_volume"], mould.area * h, p["mix"], p["passing_at_cut"])
+        m = sim.measure(mould_region(mould, h))
+        vol.update({"target_coarse_volume_fraction": p["target_coarse_fraction"], "dem_porosity": float(m["porosity"]),
+                    "coordination_number": float(m["coordination_number"]), "height": h})
         return vol
 
     def header(self, sim) -> dict:
@@ -510,7 +543,10 @@ class Specimen(Protocol):
                 "gradation": p["gradation"], "mix": c["mix"],
                 "mould": {"shape": p["mould"].shape, "diameter": p["mould"].diameter, "length": p["mould"].length,
                           "width": p["mould"].width, "height": vol["height"]},
-                "particles": {"shape": "sphere", "count": int(len(p["diameters"])), "templates": []},
+                "particles": {"shape": c["particles"]["shape"], "count": int(len(p["diameters"])),
+                              "templates": [] if p["clumps"] is None else [
+                                  {"n_spheres": int(t.n_spheres), "volume": float(t.volume), "sieve_size": float(sv),
+                                   "source": t.source} for t, sv in zip(p["clumps"]["templates"], p["clumps"]["sieve"])]},
                 "density_scaling": c["compaction"]["density_scaling"],
                 "volumetrics": vol, "max_overlap_ratio": self.max_overlap_ratio(sim), "software": versions()}
 
@@ -519,9 +555,10 @@ class Specimen(Protocol):
         vol = self.volumetrics(sim)
         c = sim.contact_figures()
         b = sim.engine.ball_arrays()
-        return {**figures(p["gradation"], vol, len(b["radius"]), self.max_overlap_ratio(sim)),
+        return {**figures(p["gradation"], vol, len(p["diameters"]), self.max_overlap_ratio(sim)),
                 "target_coarse_volume_fraction": p["target_coarse_fraction"],
-                "dem_porosity": vol["dem_porosity"], "height": vol["height"],
+                "dem_porosity": vol["dem_porosity"], "coordination_number": vol["coordination_number"],
+                "height": vol["height"],
                 "target_height": p["target_height"], "bed_height": float(np.max(b["position"][:, 2] + b["radius"])),
                 "platen_stress": self.platen_stress(sim), "unbalanced_ratio": self.unbalanced_ratio(sim),
                 "kinetic_energy_per_kg": self.specific_kinetic_energy(sim), "contacts": c["count"],
@@ -611,7 +648,7 @@ def plan(cfg: dict, grad, mix) -> dict:
     height, the stones (diameters m, sampled by mass from the gradation ``grad`` for the
     ``mix``), their sieve analysis and their places in the cloud. Bad or infeasible input
     is a one-line ``ConfigError`` naming the key, the value and what is feasible."""
-    from protocols.gradation import sample_by_mass
+    from protocols.gradation import sample_by_mass, scaled_volume, sieve_analysis
     mould = mould_of(cfg["mould"])
     comp, cut = cfg["compaction"], cfg["gradation"]["cut_size"]
     largest = grad.fractions(cut)[0].upper             # m: no stone is bigger
@@ -629,23 +666,72 @@ def plan(cfg: dict, grad, mix) -> dict:
     if target > comp["max_coarse_fraction"]:
         raise ConfigError("compaction.target_coarse_fraction", target, "is above what the stones can pack; nearest "
                           f"feasible: {comp['max_coarse_fraction']:g} (compaction.max_coarse_fraction)")
+    part = cfg["particles"]
+    clumps = None
+    law = None
+    if part["shape"] != "sphere":
+        clumps = clump_templates(part, cfg["seed"])
+        # one volume law for the sampling: the templates' mean volume per sieve size cubed
+        law = scaled_volume(float(np.mean(clumps["k"])), 1.0)
     sample = sample_by_mass(grad, cut, target * mould.volume * mix.aggregate_density, mix.aggregate_density,
-                            law=cfg["gradation"]["size_law"], seed=cfg["seed"])
-    d = np.asarray(sample.sizes, float)                # a sphere's sieve size is its diameter
-    solid = float(sphere_volumes(d).sum())
+                            **({} if law is None else {"volume": law}), law=cfg["gradation"]["size_law"],
+                            seed=cfg["seed"])
+    d = np.asarray(sample.sizes, float)                # sieve sizes (m): a sphere's is its diameter
+    if clumps is None:
+        volumes, reach = sphere_volumes(d), 0.5 * d
+    else:
+        which = np.random.default_rng([cfg["seed"], 1]).integers(len(clumps["templates"]), size=len(d))
+        scale = d / clumps["sieve"][which]
+        volumes = clumps["k"][which] * d ** 3
+        reach = clumps["reach"][which] * scale
+        clumps.update(which=which, scale=scale)
+    solid = float(volumes.sum())
     target_height = solid / (mould.area * target)
-    cloud_height = max(solid / (mould.area * comp["cloud_fraction"]), target_height * 1.05, 2.2 * float(d.max()))
-    centres = place_cloud(0.5 * d, mould, cloud_height, cfg["seed"])
+    # the cloud places bounding spheres: their volume sets the extension
+    cloud_height = max(float(sphere_volumes(2 * reach).sum()) / (mould.area * comp["cloud_fraction"]),
+                       target_height * 1.05, 2.2 * float(reach.max()))
+    centres = place_cloud(reach, mould, cloud_height, cfg["seed"])
     above = grad.sieves >= cut * (1.0 - 1e-9)          # below the cut the fines are mastic, not sieved
+    passing = sieve_analysis(d, volumes * mix.aggregate_density, grad.sieves, sample.fines_mass, cut)
     gradation = {"name": grad.name, "source": grad.source, "cut_size": cut, "size_law": sample.law,
-                 "criterion": "sphere diameter", "passing_at_cut_percent": p_cut,
-                 "sieves_mm": [round(float(x) * 1e3, 9) for x in grad.sieves[above]],
-                 "passing_percent": [float(x) for x in sample.passing_percent()[above]],
+                 "criterion": "sphere diameter" if clumps is None else "shapes.sieve (ellipse)",
+                 "passing_at_cut_percent": p_cut, "sieves_mm": [round(float(x) * 1e3, 9) for x in grad.sieves[above]],
+                 "passing_percent": [float(x) for x in passing[above]],
                  "target_passing_percent": [float(x) for x in grad.passing[above]],
                  "fines_mass": sample.fines_mass}
     return {"mould": mould, "diameters": d, "centres": centres, "gradation": gradation, "mix": mix,
             "passing_at_cut": p_cut, "target_coarse_fraction": target, "solid_volume": solid,
-            "target_height": target_height, "cloud_height": cloud_height}
+            "target_height": target_height, "cloud_height": cloud_height, "clumps": clumps}
+
+
+def clump_templates(part: dict, seed: int) -> dict:
+    """The clump shapes of ``[particles]``: ``templates`` random convex polyhedra or
+    ellipsoids (Zingg ratios ``elongation``, ``flatness``), each filled with
+    ``spheres_per_clump`` spheres (``shapes.fill_spheres``; mass properties of the true
+    shape). Returns the templates, their sieve sizes (m, ``shapes.sieve_size``), volume per
+    sieve size cubed k (-) and bounding radii (m)."""
+    import shapes
+    from dem.clumps import as_template
+    rng = np.random.default_rng([seed, 2])
+    out = {"templates": [], "sieve": [], "k": [], "reach": []}
+    for t in range(part["templates"]):
+        if part["shape"] == "polyhedron":
+            mesh = shapes.random_polyhedron(part["n_vertices"], part["elongation"], part["flatness"], size=0.01,
+                                            size_measure="sieve", rng=rng)
+        else:
+            b = part["elongation"]
+            mesh = shapes.ellipsoid_mesh(1.0, b, b * part["flatness"], subdivisions=3)
+            mesh.apply_scale(0.01 / shapes.sieve_size(mesh))
+        tpl = shapes.fill_spheres(mesh, part["spheres_per_clump"], seed=int(rng.integers(2 ** 31)),
+                                  source=f"specimen {part['shape']} {t}")
+        sieve = shapes.sieve_size(tpl.mesh())
+        out["templates"].append(tpl)
+        out["sieve"].append(sieve)
+        out["k"].append(tpl.volume / sieve ** 3)
+        out["reach"].append(as_template(tpl).bounding_radius)
+    for k in ("sieve", "k", "reach"):
+        out[k] = np.asarray(out[k], float)
+    return out
 
 
 # ---------------------------------------------------------------------------------------
@@ -655,13 +741,15 @@ def plan(cfg: dict, grad, mix) -> dict:
 def write_specimen(path: str, data: dict) -> None:
     """Write a specimen file (.npz, no pickles) atomically: ``header`` (a JSON text: format,
     format_version, seed, gradation, mix, mould, particles with templates, volumetrics,
-    software), ``position`` (N,3) m and ``radius`` (N,) m of the stones."""
+    software), ``position`` (N,3) m and ``radius`` (N,) m of the stones (a clump's centroid
+    and half its sieve size), and for clumps ``orientation`` (N,4) (w, x, y, z), ``scale``
+    (N,), ``template`` (N,) and each template's arrays ``template<k>_<field>``."""
     from dem import atomic
     from dem.rundir import _plain
     header = json.dumps(_plain(data["header"]), allow_nan=True)
+    arrays = {k: np.asarray(v) for k, v in data.items() if k != "header"}
     with atomic.replacing(path) as fh:
-        np.savez(fh, header=np.array(header), position=np.asarray(data["position"], float),
-                 radius=np.asarray(data["radius"], float))
+        np.savez(fh, header=np.array(header), **arrays)
 
 
 def load_specimen(path: str) -> dict:
@@ -695,7 +783,17 @@ def load_specimen(path: str) -> dict:
     if (pos is None or rad is None or pos.ndim != 2 or pos.shape[1:] != (3,) or rad.shape != (len(pos),)
             or not np.all(np.isfinite(pos)) or not np.all(rad > 0)):
         raise ConfigError("specimen", str(path), f"its position (N,3) and radius (N,) arrays are missing or bad; {want}")
-    return {"header": header, "position": pos.astype(float), "radius": rad.astype(float)}
+    out = {"header": header, "position": pos.astype(float), "radius": rad.astype(float)}
+    templates = header.get("particles", {}).get("templates", [])
+    if templates:
+        from types import SimpleNamespace
+        try:
+            out.update({k: arrays[k] for k in ("orientation", "scale", "template")})
+            out["templates"] = [SimpleNamespace(**{f: arrays[f"template{k}_{f}"] for f in TEMPLATE_FIELDS},
+                                                source=t.get("source", "")) for k, t in enumerate(templates)]
+        except KeyError as exc:
+            raise ConfigError("specimen", str(path), f"its clump arrays are incomplete (no {exc}); {want}") from None
+    return out
 
 
 def specimen_into_builder(specimen, builder=None, material: str | None = None):
@@ -706,7 +804,13 @@ def specimen_into_builder(specimen, builder=None, material: str | None = None):
     from dem import SceneBuilder
     data = load_specimen(specimen) if isinstance(specimen, (str, os.PathLike)) else specimen
     b = builder if builder is not None else SceneBuilder()
-    b.add_balls(data["radius"], data["position"], material=material)
+    if "templates" not in data:
+        b.add_balls(data["radius"], data["position"], material=material)
+        return b
+    from dem.clumps import as_template
+    tpl = [as_template(t, "specimen.templates") for t in data["templates"]]
+    for x, q, s, t in zip(data["position"], data["orientation"], data["scale"], data["template"]):
+        b.add_clump(tpl[int(t)], x, q, material=material, scale=float(s))
     return b
 
 

@@ -243,3 +243,137 @@ def test_report_and_make_help_start_without_taichi(made):
     assert res["taichi"] == []
     res = probe(["specimen", "make", "--help"])
     assert res["rc"] == 0 and "[compaction]" in res["stdout"] and res["taichi"] == []
+
+
+TINY = SMALL.replace("diameter = 0.060", "diameter = 0.040").replace("height = 0.040", "height = 0.020")
+
+
+def test_same_seed_same_specimen_bitwise_in_deterministic_mode():
+    import tomllib
+    from protocols.specimen import Specimen
+    cfg = {**tomllib.loads(TINY), "deterministic": True}
+    runs = []
+    for _ in range(2):
+        proto = Specimen(cfg)
+        proto.run()
+        runs.append(proto.specimen_data(proto.sim))
+    assert len(runs[0]["radius"]) > 10
+    assert np.array_equal(runs[0]["position"], runs[1]["position"])
+    assert np.array_equal(runs[0]["radius"], runs[1]["radius"])
+    assert runs[0]["header"]["volumetrics"] == runs[1]["header"]["volumetrics"]
+
+
+@pytest.mark.slow
+def test_density_scaling_leaves_the_specimen_unchanged(made):
+    """The small variant without density scaling (f = 1, ten times the steps) against the
+    default f = 100: the same coarse fraction (0.5 percentage point), DEM porosity (0.01)
+    and coordination number (15 %)."""
+    import tomllib
+    from protocols.specimen import Specimen
+    cfg = tomllib.loads(SMALL)
+    cfg["compaction"] = {**cfg["compaction"], "density_scaling": 1.0, "max_steps": 2_000_000}
+    plain = Specimen(cfg).run().summary
+    scaled = made[1]["summary"]
+    assert plain["scaling"]["factor"] == 1.0
+    assert plain["coarse_volume_fraction"] == pytest.approx(scaled["coarse_volume_fraction"], abs=0.005)
+    assert plain["dem_porosity"] == pytest.approx(scaled["dem_porosity"], abs=0.01)
+    assert plain["coordination_number"] == pytest.approx(scaled["coordination_number"], rel=0.15)
+
+
+def test_moulds_presets_and_prisms_hold_their_clouds():
+    """The Marshall preset and a prism: the stones fill the target coarse fraction of the
+    mould (mass sampled to round-off), and the cloud lies inside the extended mould without
+    overlap."""
+    import tomllib
+    from scipy.spatial import cKDTree
+    from protocols.specimen import Specimen
+    base = tomllib.loads(SMALL)
+    marshall = Specimen({**base, "mould": {"preset": "marshall"}}).plan
+    assert (marshall["mould"].diameter, marshall["mould"].height) == (0.1016, 0.0635)
+    prism = Specimen({**base, "mould": {"shape": "prism", "length": 0.08, "width": 0.05, "height": 0.04}}).plan
+    for p in (marshall, prism):
+        m, x, r = p["mould"], p["centres"], 0.5 * p["diameters"]
+        assert p["target_height"] == pytest.approx(m.height, rel=1e-6)
+        assert np.all(m.penetration(x, r, p["cloud_height"]) <= 1e-12)
+        pairs = cKDTree(x).query_pairs(2 * r.max(), output_type="ndarray")
+        d = np.linalg.norm(x[pairs[:, 0]] - x[pairs[:, 1]], axis=1)
+        assert np.all(d >= r[pairs[:, 0]] + r[pairs[:, 1]])
+
+
+def test_a_prism_too_narrow_for_the_largest_stone_is_refused():
+    import tomllib
+    from protocols.specimen import Specimen
+    base = tomllib.loads(SMALL)
+    with pytest.raises(ConfigError, match=r"mould.width = 0.015: the mould is too small for the largest stone \(16 mm"):
+        Specimen({**base, "mould": {"shape": "prism", "length": 0.08, "width": 0.015, "height": 0.04}})
+
+
+def _clump_config(shape):
+    import tomllib
+    cfg = tomllib.loads(SMALL)
+    cfg["particles"] = {**cfg["particles"], "shape": shape}
+    return cfg
+
+
+def test_clump_stones_meet_the_gradation_and_the_target_volume():
+    """Polyhedral clumps sized by the sieve criterion of shapes.sieve: sampled with the
+    templates' mean volume per sieve size cubed, the specimen's true solid volume and its
+    sieve analysis stay within 3 % and 2 percentage points of the target."""
+    import shapes
+    from protocols.specimen import Specimen
+    plan = Specimen(_clump_config("polyhedron")).plan
+    cl = plan["clumps"]
+    assert len(cl["templates"]) == 3
+    for t, sieve in zip(cl["templates"], cl["sieve"]):
+        assert sieve == pytest.approx(shapes.sieve_size(t.mesh()), rel=1e-9)
+        assert sieve == pytest.approx(0.01, rel=0.05)     # made at a 10 mm sieve size, then filled
+    coarse = plan["solid_volume"] / plan["mould"].volume
+    assert coarse == pytest.approx(plan["target_coarse_fraction"], rel=0.03)
+    g = plan["gradation"]
+    assert np.max(np.abs(np.subtract(g["passing_percent"], g["target_passing_percent"]))) < 2.0
+
+
+def _voxel_volume_of_clumps(sp, h=2.5e-4):
+    """Σ over the stones of the voxels inside each true shape (convex: inside every face
+    plane), each counted in full: neither clipped by the mould nor shared with a neighbour."""
+    import trimesh
+    from dem.clumps import quaternion_matrix
+    planes = []
+    for t in sp["templates"]:
+        mesh = trimesh.Trimesh(t.vertices, t.faces, process=False)
+        planes.append((mesh.face_normals, np.einsum("ij,ij->i", mesh.face_normals, mesh.triangles[:, 0]),
+                       float(np.max(np.linalg.norm(t.vertices, axis=1)))))
+    total = 0.0
+    for x, q, sc, k in zip(sp["position"], sp["orientation"], sp["scale"], sp["template"]):
+        n, off, reach = planes[int(k)]
+        ax = np.arange(-reach * sc + h / 2, reach * sc, h)
+        g = np.stack(np.meshgrid(ax, ax, ax, indexing="ij"), axis=-1).reshape(-1, 3)
+        body = g @ quaternion_matrix(q) / sc
+        total += np.count_nonzero(np.all(body @ n.T <= off, axis=1)) * h ** 3
+    return total
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("shape", ["polyhedron", "ellipsoid"])
+def test_clump_specimen_compacts_and_reloads(tmp_path, shape):
+    from dem import SceneBuilder
+    from protocols.specimen import Specimen, load_specimen, specimen_into_builder
+    res = Specimen(_clump_config(shape)).run()
+    s = res.summary
+    assert abs(s["coarse_volume_fraction"] - s["target_coarse_volume_fraction"]) < 0.005
+    out = res.write(str(tmp_path / "run"))
+    sp = load_specimen(out + "/specimen.npz")
+    assert s["particles"] == len(sp["position"])
+    # the exact volumes Σ V_template s³ against a voxel count of the placed true shapes
+    m = sp["header"]["mould"]
+    volume = math.pi * m["diameter"] ** 2 / 4 * m["height"]
+    assert _voxel_volume_of_clumps(sp) / volume == pytest.approx(s["coarse_volume_fraction"], rel=0.01)
+    # the members touch, the true shapes' corners may overlap a neighbour or a wall: the
+    # engine's true-shape porosity of the mould can only be higher than 1 − coarse
+    assert s["dem_porosity"] >= 1 - s["coarse_volume_fraction"] - 0.005
+    assert sp["header"]["particles"]["shape"] == shape and len(sp["templates"]) == 3
+    b = SceneBuilder()
+    b.add_material(name="stone", density=2700.0)
+    specimen_into_builder(sp, b, material="stone")
+    centroids, _ = b.clump_spheres()
+    assert np.allclose(centroids, sp["position"])
