@@ -417,6 +417,19 @@ class Simulation:
                 "wall_count": st["wall_contacts"], "max_normal_force": st["max_normal_force"],
                 "max_overlap": st["max_overlap"]}
 
+    def unbalanced_force_ratio(self) -> float:
+        """PFC's mean unbalanced-force ratio (-): the mean over free balls of the magnitude of
+        their net force (contacts, gravity and body forces, N) over the mean magnitude of the
+        contact forces (N), as of the last force pass. Near 0 at equilibrium (PFC's usual
+        limit is 1e-2 to 1e-3); 0 with no contact."""
+        b = self.engine.ball_arrays()
+        free = self.model.clumps.ball_clump < 0 if self.model.n_clumps else np.ones(len(b["mass"]), bool)
+        net = b["force"][free] + b["mass"][free, None] * self.gravity[None, :]
+        f = np.linalg.norm(self.engine.contacts()["force"], axis=1)
+        if not f.size or not f.mean() > 0 or not free.any():
+            return 0.0
+        return float(np.linalg.norm(net, axis=1).mean() / f.mean())
+
     def measure(self, region: str | Region, samples: int = 400_000) -> dict:
         """Porosity (-), coordination number (-) and Love–Weber stress (Pa, tension +) in a region.
 

@@ -1,0 +1,474 @@
+"""The virtual triaxial test: servo confinement, constant axial strain rate, c and φ.
+
+One test (``TriaxialTest``) takes a specimen in a cylindrical mould: a rigid base and top
+platen (planes) and a rigid lateral cylinder whose radius follows a servo (PFC's wall servo,
+``dem.walls.servo``). It runs in two stages:
+
+1. **consolidation**: the top platen and the lateral wall are both servo-controlled to the
+   consolidation pressure (σ3, or ``seating_pressure`` for an unconfined test) until both
+   stresses are within ``consolidation_tolerance`` and the mean unbalanced-force ratio is
+   below ``equilibrium_ratio``;
+2. **shearing**: the two platens approach each other at the constant axial strain rate ε̇
+   (each at ε̇ h0 / 2, so the specimen's centre stays put) while the lateral servo holds σ3
+   (an unconfined test moves the lateral wall away). It stops at ``max_axial_strain`` or
+   once the deviator stress has fallen ``post_peak_drop`` below its peak.
+
+Stresses are read from the walls (σ1: the platens' mean force over πR², σ3: the lateral
+wall's radial force over 2πRh) and, independently, as the Love–Weber average over the
+specimen. Strains: εa = 1 − h/h0, εv = 1 − R²h/(R0² h0) (compression positive).
+
+Quasi-static control: the inertial number I = ε̇ d50 √(ρ/p) is recorded throughout and
+reported; by default ε̇ is chosen so that I = ``inertial_number`` at the consolidation
+pressure. ``TriaxialSeries`` runs the test at several confining pressures and fits the
+Mohr–Coulomb envelope (``protocols.mohr_coulomb``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from dem.errors import ConfigError
+
+from . import mohr_coulomb, stress_strain
+from .base import Key, Protocol, ProtocolResult, StopCriterion, Table
+
+__all__ = ["Packing", "TriaxialTest", "TriaxialSeries", "TEST_KEYS", "SERIES_KEYS"]
+
+
+# ---------------------------------------------------------------------------------------
+# The specimen a test starts from
+# ---------------------------------------------------------------------------------------
+
+@dataclass
+class Packing:
+    """Spheres of a specimen in a cylindrical mould with its base at z = 0, axis along z.
+
+    position (N, 3) m, radius (N,) m; mould_radius (m) and height (m, the top platen's
+    starting height); axis_xy: the mould axis's (x, y) (m); material: a ``dem.Material``
+    (its density in kg/m³ sets the particles' mass); bonds: ``SceneBuilder.add_bonds``
+    keywords for a bonded specimen (mastic as bonds), or None."""
+    position: np.ndarray
+    radius: np.ndarray
+    mould_radius: float
+    height: float
+    material: object
+    axis_xy: tuple = (0.0, 0.0)
+    bonds: dict | None = None
+
+    @property
+    def d50(self) -> float:
+        """Mass-median particle diameter (m)."""
+        r = np.sort(self.radius)
+        m = np.cumsum(r ** 3)
+        return float(2.0 * r[np.searchsorted(m, 0.5 * m[-1])])
+
+    @classmethod
+    def cloud(cls, count: int, radius_min: float, radius_max: float, mould_radius: float, height: float,
+              material, seed: int = 1, bonds: dict | None = None) -> "Packing":
+        """``count`` spheres with radii uniform in [radius_min, radius_max] (m) placed without
+        overlap in a mould of radius ``mould_radius`` and ``height`` (m), largest first
+        (a loose cloud: the test's consolidation compacts it)."""
+        from dem.generate import cloud
+        c = {"count": int(count), "radius_min": float(radius_min), "radius_max": float(radius_max),
+             "seed": int(seed), "shape": "cylinder", "center": [0.0, 0.0, 0.0], "axis": [0.0, 0.0, 1.0],
+             "radius": float(mould_radius), "length": float(height)}
+        r, p = cloud(c, "specimen")
+        return cls(np.asarray(p, float), np.asarray(r, float), float(mould_radius), float(height), material,
+                   bonds=bonds)
+
+
+    def compacted(self, pressure: float, friction: float = 0.0, **config) -> "Packing":
+        """This packing compressed isotropically to ``pressure`` (Pa) by the servo-controlled
+        platen and lateral wall, with the interparticle friction set to ``friction`` (-) while
+        it is compressed (0: the densest packing, the classical frictionless preparation),
+        returned with its new positions, mould radius and height and its own material.
+        ``config``: further ``TEST_KEYS`` of the consolidation."""
+        import dataclasses
+        loose = dataclasses.replace(self, material=dataclasses.replace(self.material, friction=float(friction)))
+        test = TriaxialTest({**config, "confining_pressure": float(pressure)}, packing=loose)
+        test.consolidate()
+        sim = test.sim
+        pos = sim.engine.ball_arrays()["position"]
+        z0 = float(test.bottom.position[2])
+        pos = pos - np.array([0.0, 0.0, z0])
+        return dataclasses.replace(self, position=pos, mould_radius=test.side.radius, height=test._height())
+
+
+# ---------------------------------------------------------------------------------------
+# One test
+# ---------------------------------------------------------------------------------------
+
+class _TestEnds(StopCriterion):
+    """Reached when the test has finished shearing; its step bound is the consolidation's
+    limit plus the shearing stage's length at the current time step (an upper bound, exact
+    once shearing has started)."""
+    description = "test finished"
+
+    def __init__(self, test):
+        self.test = test
+
+    def reached(self, sim) -> bool:
+        return self.test.stage == "done"
+
+    def remaining_steps(self, sim) -> int:
+        t, cfg = self.test, self.test.config
+        shear = int(math.ceil(cfg["max_axial_strain"] / (t.rate * sim.dt))) + 1
+        if t.stage == "consolidate":
+            return max(1, cfg["max_consolidation_steps"] - sim.step_count) + shear
+        return max(1, t.consolidation_steps + shear - sim.step_count)
+
+
+TEST_KEYS = {
+    "confining_pressure": Key("float", 1.0e5, "Pa", "confining pressure σ3 held by the lateral servo", min=0.0),
+    "axial_strain_rate": Key("float", None, "1/s",
+                             "axial strain rate ε̇; default: the rate that gives the target inertial number",
+                             min=0.0, min_open=True),
+    "inertial_number": Key("float", 2.0e-4, "-", "target inertial number I = ε̇ d50 √(ρ/p) when axial_strain_rate "
+                           "is not given", min=0.0, min_open=True, max=1.0e-2),
+    "max_inertial_number": Key("float", 1.0e-3, "-", "inertial number above which the result is flagged "
+                               "not quasi-static", min=0.0, min_open=True),
+    "max_axial_strain": Key("float", 0.08, "-", "stop at this axial strain", min=0.0, min_open=True, max=0.5),
+    "post_peak_drop": Key("float", 0.2, "-", "stop once σ1−σ3 has fallen this fraction below its peak",
+                          min=0.0, min_open=True, max=1.0),
+    "seating_pressure": Key("float", 2.0e4, "Pa", "consolidation pressure of an unconfined test (σ3 = 0)",
+                            min=0.0, min_open=True),
+    "consolidation_tolerance": Key("float", 0.01, "-", "relative stress error of both servos that ends "
+                                   "consolidation", min=0.0, min_open=True, max=0.5),
+    "equilibrium_ratio": Key("float", 0.01, "-", "mean unbalanced-force ratio below which the consolidated "
+                             "specimen is in equilibrium", min=0.0, min_open=True),
+    "max_consolidation_steps": Key("int", 400_000, "-", "consolidation that has not converged by then is an "
+                                   "error", min=1),
+    "servo_gain": Key("float", 0.5, "-", "PFC servo gain α (0 < α < 2)", min=0.0, min_open=True, max=2.0),
+    "servo_max_speed": Key("float", 0.05, "m/s", "speed limit of the servo-controlled walls", min=0.0,
+                           min_open=True),
+    "servo_every": Key("int", 10, "-", "steps between servo updates", min=1),
+    "platen_friction": Key("float", 0.0, "-", "friction coefficient between the particles and the platens "
+                           "(0: lubricated ends; the lateral wall is always frictionless, as a membrane)", min=0.0),
+    "local_damping": Key("float", 0.7, "-", "PFC local damping α for the quasi-static test (0 ≤ α < 1)",
+                         min=0.0, max=0.99),
+    "record_strain": Key("float", 5.0e-4, "-", "axial strain between rows of the test's table", min=0.0,
+                         min_open=True),
+    "safety": Key("float", 0.2, "-", "fraction of the critical time step used (0 < safety ≤ 1)",
+                  min=0.0, min_open=True, max=1.0),
+}
+
+
+class TriaxialTest(Protocol):
+    """One triaxial test at one confining pressure (see the module doc); ``packing`` is the
+    specimen (``Packing``). Summary units: Pa, −, degrees."""
+
+    name = "triaxial"
+    keys = TEST_KEYS
+    chunk_steps = 100
+
+    def __init__(self, config: dict | None = None, packing: Packing | None = None, **overrides):
+        super().__init__(config, **overrides)
+        if packing is None:
+            raise ConfigError("triaxial.specimen", None, "a triaxial test needs a specimen (Packing)")
+        self.packing = packing
+        self.stage = "consolidate"
+        self.rows: list[list[float]] = []
+        self.peak = (-math.inf, -1)          # (deviator Pa, row index)
+        self.consolidation_steps = 0
+        self._settled = 0
+
+    # ---- scene ------------------------------------------------------------------------
+    @property
+    def consolidation_pressure(self) -> float:
+        """Pressure the specimen is consolidated to (Pa)."""
+        s3 = self.config["confining_pressure"]
+        return s3 if s3 > 0 else self.config["seating_pressure"]
+
+    def build(self):
+        from dem.builder import SceneBuilder
+        from dem.simulation import Settings, Simulation
+        cfg, pk = self.config, self.packing
+        import dataclasses
+        b = SceneBuilder()
+        mat = b.add_material(pk.material)
+        # the lateral wall stands for the membrane, which carries no shear: frictionless, so
+        # that the platens carry the whole axial load (a rough wall would take part of it)
+        side = b.add_material(dataclasses.replace(pk.material, name=f"{mat.name}-membrane", friction=0.0,
+                                                  rolling_friction=0.0))
+        ends = b.add_material(dataclasses.replace(pk.material, name=f"{mat.name}-platen",
+                                                  friction=cfg["platen_friction"], rolling_friction=0.0))
+        b.add_balls(pk.radius, pk.position, material=mat.name)
+        cx, cy = pk.axis_xy
+        b.add_plane([cx, cy, 0.0], [0, 0, 1], material=ends.name, name="bottom")
+        b.add_plane([cx, cy, pk.height], [0, 0, -1], material=ends.name, name="top")
+        b.add_cylinder([cx, cy, 0.0], [0, 0, 1], pk.mould_radius, material=side.name, inside=True, name="side")
+        if pk.bonds:
+            b.add_bonds(**pk.bonds)
+        model = b.finalize(energy=False, local_damping=cfg["local_damping"])
+        sim = Simulation(model, Settings(gravity=(0.0, 0.0, 0.0), local_damping=cfg["local_damping"],
+                                         safety=cfg["safety"]))
+        p = self.consolidation_pressure
+        self.rate = cfg["axial_strain_rate"] or cfg["inertial_number"] / (
+            self.packing.d50 * math.sqrt(self.packing.material.density / p))
+        self.top = sim.walls["top"]
+        self.bottom = sim.walls["bottom"]
+        self.side = sim.walls["side"]
+        kw = dict(gain=cfg["servo_gain"], max_speed=cfg["servo_max_speed"], every=cfg["servo_every"])
+        self.top_servo = self.top.servo(stress=p, area=self._area(), **kw)
+        self.side_servo = self.side.servo(radial_stress=p, area=self._lateral_area(), **kw)
+        return sim
+
+    def _height(self) -> float:
+        return float(self.top.position[2] - self.bottom.position[2])
+
+    def _area(self) -> float:
+        return math.pi * self.side.radius ** 2
+
+    def _lateral_area(self) -> float:
+        return 2.0 * math.pi * self.side.radius * self._height()
+
+    # ---- readings ---------------------------------------------------------------------
+    def wall_stresses(self) -> tuple[float, float]:
+        """σ1 (Pa): the platens' mean axial force over πR²; σ3 (Pa): the lateral wall's radial
+        force over 2πRh (compression positive)."""
+        f_axial = 0.5 * (float(self.top.force[2]) - float(self.bottom.force[2]))
+        return f_axial / self._area(), self.side.radial_force / self._lateral_area()
+
+    def internal_stresses(self, sim) -> tuple[float, float, float]:
+        """Love–Weber average over the specimen: σ1, σ3 (Pa, compression positive; σ3 the
+        mean of the two horizontal normal stresses) and the coordination number (-)."""
+        from dem.measure import Region
+        z0 = float(self.bottom.position[2])
+        c = self.side.position
+        reg = Region.cylinder([c[0], c[1], z0], [0, 0, 1], self.side.radius, self._height())
+        m = sim.measure(reg, samples=1000)
+        s = -np.asarray(m["stress"])
+        return float(s[2, 2]), float(0.5 * (s[0, 0] + s[1, 1])), float(m["coordination_number"])
+
+    # ---- stages -----------------------------------------------------------------------
+    def stop_criteria(self):
+        return [_TestEnds(self)]
+
+    def consolidate(self, progress=None) -> None:
+        """Build the test and run its consolidation stage only (the specimen is then at the
+        consolidation pressure, in equilibrium, ready to shear)."""
+        if self.sim is None:
+            self.sim = self.build()
+        start = self.sim.step_count
+        while self.stage == "consolidate":
+            self.advance(self.sim, self.chunk_steps)
+            if progress is not None:
+                done = self.sim.step_count - start
+                progress(done, None, f"{self.name}: consolidating, t = {self.sim.time:.4g} s")
+
+    def advance(self, sim, steps: int, callback=None, callback_every: int = 100) -> None:
+        self.side_servo.area = self._lateral_area()
+        if self.stage == "consolidate":
+            self.top_servo.area = self._area()
+        sim.run(steps=int(steps))
+        if self.stage == "consolidate":
+            self._check_consolidated(sim)
+        elif self.stage == "shear":
+            self._shear(sim)
+
+    def _check_consolidated(self, sim) -> None:
+        cfg = self.config
+        tol = cfg["consolidation_tolerance"]
+        ok = abs(self.top_servo.error) < tol and abs(self.side_servo.error) < tol
+        ok = ok and sim.unbalanced_force_ratio() < cfg["equilibrium_ratio"]
+        self._settled = self._settled + 1 if ok else 0
+        if self._settled >= 3:
+            self._start_shear(sim)
+        elif sim.step_count >= cfg["max_consolidation_steps"]:
+            raise ConfigError("triaxial.max_consolidation_steps", cfg["max_consolidation_steps"],
+                              f"consolidation to {self.consolidation_pressure:g} Pa did not converge (servo errors "
+                              f"{self.top_servo.error:+.3f} top, {self.side_servo.error:+.3f} side); "
+                              "raise it or loosen consolidation_tolerance")
+
+    def _start_shear(self, sim) -> None:
+        cfg, pk = self.config, self.packing
+        self.consolidation_steps = sim.step_count
+        self.h0, self.r0 = self._height(), self.side.radius
+        self.s1_0, self.s3_0 = self.wall_stresses()
+        self.porosity_consolidated = 1.0 - float(np.sum(4.0 / 3.0 * np.pi * pk.radius ** 3)) / (
+            math.pi * self.r0 ** 2 * self.h0)
+        self.top_servo.stop()
+        v = 0.5 * self.rate * self.h0
+        self.top.velocity = [0.0, 0.0, -v]
+        self.bottom.velocity = [0.0, 0.0, v]
+        if cfg["confining_pressure"] > 0:
+            self.side_servo.area = self._lateral_area()
+        else:   # unconfined: the lateral wall steps back out of the way
+            self.side_servo.stop()
+            self.side.radial_velocity = 10.0 * v
+        self.stage = "shear"
+        self._record(sim)
+
+    def _shear(self, sim) -> None:
+        cfg = self.config
+        if cfg["confining_pressure"] <= 0 and self.side.radius > 1.3 * self.r0:
+            self.side.radial_velocity = 0.0
+        ea = 1.0 - self._height() / self.h0
+        if ea >= self.rows[-1][1] + cfg["record_strain"] or ea >= cfg["max_axial_strain"]:
+            self._record(sim)
+        if ea >= cfg["max_axial_strain"]:
+            self.stage = "done"
+            return
+        # past the peak: at least 0.5 % axial strain beyond it, and the rise of the deviator
+        # stress since the start of shearing fallen by post_peak_drop
+        q_peak, k = self.peak
+        q0, q = self.rows[0][5], self.rows[-1][5]
+        if (q_peak > q0 and ea >= self.rows[k][1] + 0.005
+                and q - q0 < (1.0 - cfg["post_peak_drop"]) * (q_peak - q0)):
+            self.stage = "done"
+
+    COLUMNS = ["time", "axial_strain", "volumetric_strain", "sigma1", "sigma3", "deviator", "confining_error",
+               "inertial_number", "coordination_number", "lw_sigma1", "lw_sigma3", "height", "radius"]
+
+    def _record(self, sim) -> None:
+        s1, s3 = self.wall_stresses()
+        lw1, lw3, cn = self.internal_stresses(sim)
+        h, r = self._height(), self.side.radius
+        ea = 1.0 - h / self.h0
+        ev = 1.0 - (r * r * h) / (self.r0 ** 2 * self.h0)
+        s3_target = self.config["confining_pressure"]
+        err = (s3 - s3_target) / s3_target if s3_target > 0 else 0.0
+        p = max((s1 + 2.0 * s3) / 3.0, 1e-9 * self.consolidation_pressure)
+        inertial = stress_strain.inertial_number(self.rate, self.packing.d50, self.packing.material.density, p)
+        q = s1 - s3
+        self.rows.append([sim.time, ea, ev, s1, s3, q, err, inertial, cn, lw1, lw3, h, r])
+        if q > self.peak[0]:
+            self.peak = (q, len(self.rows) - 1)
+
+    # ---- results ----------------------------------------------------------------------
+    def table(self) -> Table:
+        """The test's rows (units: s, −, −, Pa, Pa, Pa, −, −, −, Pa, Pa, m, m)."""
+        return Table(list(self.COLUMNS), [list(r) for r in self.rows])
+
+    def summarize(self, sim) -> dict:
+        t = self.table()
+        if len(t.rows) < 3:
+            raise ConfigError("triaxial.record_strain", self.config["record_strain"],
+                              "the test recorded fewer than three rows; lower record_strain")
+        fig = stress_strain.analyse(t.column("axial_strain"), t.column("deviator"), t.column("volumetric_strain"))
+        k = self.peak[1]
+        row = self.rows[k]
+        col = self.COLUMNS.index
+        lw_q = row[col("lw_sigma1")] - row[col("lw_sigma3")]
+        err = np.abs(t.column("confining_error"))
+        inertial = t.column("inertial_number")
+        return {
+            "confining_pressure": self.config["confining_pressure"],
+            "peak_deviator_stress": row[col("deviator")],
+            "axial_strain_at_peak": row[col("axial_strain")],
+            "e50": fig.e50, "poisson_ratio": fig.poisson_ratio, "dilatancy_angle_deg": fig.dilatancy_angle,
+            "sigma1_at_peak": row[col("sigma1")], "sigma3_at_peak": row[col("sigma3")],
+            "love_weber_deviator_at_peak": lw_q,
+            "confining_error_max": float(err.max()), "confining_error_rms": float(np.sqrt(np.mean(err ** 2))),
+            "inertial_number_max": float(inertial.max()),
+            "quasi_static": bool(inertial.max() <= self.config["max_inertial_number"]),
+            "axial_strain_rate": self.rate, "consolidation_steps": self.consolidation_steps,
+            "porosity_consolidated": self.porosity_consolidated, "particles": int(self.packing.radius.size),
+            "specimen_height": self.h0, "specimen_diameter": 2.0 * self.r0,
+        }
+
+    def tables(self, sim) -> dict[str, Table]:
+        return {"test": self.table()}
+
+    def figures(self, sim) -> dict[str, object]:
+        return {"stress_strain": _curve_plot([self]), "volumetric": _volumetric_plot([self])}
+
+
+def _series_plot(tests: list["TriaxialTest"], column: str, scale: float, ylabel: str):
+    """A figure maker: ``column`` of each test's table (times ``scale``) against axial strain (%)."""
+    def make():
+        from matplotlib.figure import Figure
+        fig = Figure(figsize=(6.0, 4.0))
+        ax = fig.add_subplot()
+        for t in tests:
+            tb = t.table()
+            ax.plot(100 * tb.column("axial_strain"), scale * tb.column(column),
+                    label=f"σ3 = {t.config['confining_pressure'] / 1e6:.3g} MPa")
+        ax.set_xlabel("axial strain εa (%)")
+        ax.set_ylabel(ylabel)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize="small")
+        fig.tight_layout()
+        return fig
+    return make
+
+
+def _curve_plot(tests):
+    return _series_plot(tests, "deviator", 1e-6, "deviator stress σ1 − σ3 (MPa)")
+
+
+def _volumetric_plot(tests):
+    return _series_plot(tests, "volumetric_strain", 100.0, "volumetric strain εv (%, contraction +)")
+
+
+# ---------------------------------------------------------------------------------------
+# A series over confining pressures
+# ---------------------------------------------------------------------------------------
+
+SERIES_KEYS = {
+    "confining_pressures": Key("list[float]", [0.0, 1.0e5, 2.0e5, 4.0e5], "Pa",
+                               "confining pressures σ3 of the series (at least two different ones)"),
+    **{k: v for k, v in TEST_KEYS.items() if k != "confining_pressure"},
+}
+
+
+class TriaxialSeries(Protocol):
+    """Triaxial tests of one specimen at several confining pressures, and the Mohr–Coulomb
+    envelope of their peaks (c in Pa, φ in degrees). ``packing``: the specimen (``Packing``);
+    every test starts from it afresh."""
+
+    name = "triaxial"
+    keys = SERIES_KEYS
+
+    def __init__(self, config: dict | None = None, packing: Packing | None = None, **overrides):
+        super().__init__(config, **overrides)
+        if packing is None:
+            raise ConfigError("triaxial.specimen", None, "a triaxial series needs a specimen (Packing)")
+        self.packing = packing
+        self.tests: list[TriaxialTest] = []
+        self.results: list[ProtocolResult] = []
+
+    def check(self, config: dict) -> None:
+        ps = config["confining_pressures"]
+        if len(ps) < 2 or len(set(ps)) < 2 or min(ps) < 0:
+            raise ConfigError("triaxial.confining_pressures", ps,
+                              "needs at least two different confining pressures ≥ 0 (Pa)")
+
+    def run(self, progress=None, stop=None, chunk=None) -> ProtocolResult:
+        base = {k: v for k, v in self.config.items() if k != "confining_pressures"}
+        pressures = self.config["confining_pressures"]
+        for n, s3 in enumerate(pressures):
+            test = TriaxialTest({**base, "confining_pressure": s3}, packing=self.packing)
+
+            def each(done, total, message, n=n):
+                if progress is not None:
+                    progress(done, total, f"test {n + 1}/{len(pressures)} (σ3 = {s3 / 1e6:.3g} MPa, "
+                                          f"{test.stage}): {message}")
+            self.tests.append(test)
+            self.results.append(test.run(progress=each, chunk=chunk))
+        return self.result()
+
+    def result(self) -> ProtocolResult:
+        tests = [r.summary for r in self.results]
+        s3 = [t["sigma3_at_peak"] if t["confining_pressure"] > 0 else 0.0 for t in tests]
+        s1 = [t["sigma1_at_peak"] for t in tests]
+        env = mohr_coulomb.fit([t["confining_pressure"] for t in tests],
+                               [t["confining_pressure"] + t["peak_deviator_stress"] for t in tests])
+        summary = {"cohesion": env.cohesion, "cohesion_MPa": env.cohesion / 1e6,
+                   "friction_angle_deg": env.friction_angle, "r2": env.r_squared,
+                   "cohesion_se": env.cohesion_se, "friction_angle_se_deg": env.friction_angle_se,
+                   "tests": tests, "measured_sigma3_at_peak": s3, "measured_sigma1_at_peak": s1}
+        tables = {f"test-{n + 1}": t.table() for n, t in enumerate(self.tests)}
+        figures = {"stress_strain": _curve_plot(self.tests), "volumetric": _volumetric_plot(self.tests),
+                   "mohr_circles": mohr_coulomb.mohr_circles_figure(
+                       [t["confining_pressure"] for t in tests],
+                       [t["confining_pressure"] + t["peak_deviator_stress"] for t in tests], env)}
+        run = dict(self.results[-1].run) if self.results else {}
+        for k in ("steps", "wall_time", "simulated_time"):
+            if all(k in r.run for r in self.results):
+                run[k] = sum(r.run[k] for r in self.results)
+        self.envelope = env
+        return ProtocolResult(self.name, dict(self.config), summary, None, tables, figures, run,
+                              "every confining pressure tested")
