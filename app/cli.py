@@ -2,6 +2,7 @@
 
   mastic demo [--out DIR]            pour spheres into a cylinder, print the bed's porosity
   mastic run SCENE.toml --out DIR    run a scene file into a run directory
+  mastic run triaxial [CONFIG] --out DIR   the virtual triaxial test series: c and φ
   mastic shape ...                   aggregate shape utility (params, make, fill)
   mastic bench throughput ...        engine benchmarks (figures and JSON, not tests)
   mastic view [SCENE] [--demo]       live browser viewer (viser), prints its local address
@@ -18,6 +19,12 @@ import warnings
 
 
 def _run(args) -> int:
+    from .protocol_run import is_protocol
+    if is_protocol(args.scene):
+        return _run_protocol(args)
+    if args.config is not None:
+        from dem.errors import ConfigError
+        raise ConfigError("config", args.config, f"only a protocol takes a config ({args.scene} is a scene file)")
     from dem import scenefile
     scene = scenefile.load(args.scene)   # a bad scene file fails here, before Taichi starts
     from .rundir import sigterm_raises
@@ -26,6 +33,23 @@ def _run(args) -> int:
         res = run_scene(scene, args.out, overwrite=args.overwrite, quiet=args.quiet, resume=args.resume)
     print(f"{res['steps']} steps, {res['simulated_time']:.6g} s simulated in {res['wall_time']:.3g} s "
           f"({res['particle_steps_per_second']:.3g} particle-steps/s) -> {os.path.abspath(args.out)}")
+    return 0
+
+
+def _run_protocol(args) -> int:
+    from .protocol_run import run_protocol
+    res = run_protocol(args.scene, args.config, args.out, overwrite=args.overwrite, quiet=args.quiet)
+    s = res["summary"]
+    if args.scene == "triaxial":
+        for t in s["tests"]:
+            print(f"σ3 = {t['confining_pressure'] / 1e6:.3g} MPa: peak σ1−σ3 = {t['peak_deviator_stress'] / 1e6:.4g} MPa "
+                  f"at εa = {100 * t['axial_strain_at_peak']:.2f} %, E50 = {t['e50'] / 1e6:.4g} MPa")
+        se = s.get("cohesion_se")
+        print(f"Mohr–Coulomb: c = {s['cohesion'] / 1e6:.4g} MPa"
+              + (f" ± {se / 1e6:.2g}" if se is not None else "")
+              + f", φ = {s['friction_angle_deg']:.1f}°"
+              + (f" ± {s['friction_angle_se_deg']:.1f}°" if s.get("friction_angle_se_deg") is not None else "")
+              + f" (R² = {s['r2']:.3f}) -> {os.path.abspath(args.out)}")
     return 0
 
 
@@ -66,11 +90,15 @@ def _scene_reference() -> str:
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="mastic", description="Mastic: DEM virtual laboratory for asphalt mixtures")
     sub = p.add_subparsers(dest="command", required=True)
-    r = sub.add_parser("run", help="run a scene file", formatter_class=argparse.RawDescriptionHelpFormatter,
+    r = sub.add_parser("run", help="run a scene file or a virtual test (triaxial)",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
                        description="Run a TOML scene file and write a run directory (config.toml, "
-                                   "history.csv, result.json, checkpoint.npz, status.json).",
+                                   "history.csv, result.json, checkpoint.npz, status.json); or run a virtual "
+                                   "test: `mastic run triaxial [CONFIG.toml] --out DIR` (without CONFIG, a small "
+                                   "embedded default).",
                        epilog=_scene_reference)
-    r.add_argument("scene", help="scene file (TOML)")
+    r.add_argument("scene", help="scene file (TOML), or a virtual test: triaxial")
+    r.add_argument("config", nargs="?", help="the virtual test's config (TOML; default: its embedded one)")
     r.add_argument("--out", required=True, help="run directory to write")
     r.add_argument("--resume", help="checkpoint.npz of an earlier run of the same scene to continue from")
     r.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)

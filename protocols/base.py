@@ -233,7 +233,8 @@ class ProtocolResult:
     """What a protocol run reports.
 
     protocol: the protocol's name; config: its resolved config (written as config.toml,
-    under ``[<protocol>]``); summary: figures (name → number, list or small dict; SI units,
+    under ``[<protocol>]``, unless the protocol's config is a document of several tables:
+    ``document`` then holds it and is written as it is); summary: figures (name → number, list or small dict; SI units,
     names or the protocol's doc say which); history: the time series (history.csv); tables:
     further tables (``<name>.csv``); figures: plots (name → a matplotlib ``Figure`` or a
     callable returning one, ``<name>.png``); run: the engine's figures (steps, simulated and
@@ -250,6 +251,7 @@ class ProtocolResult:
     run: dict = field(default_factory=dict)
     stopped_by: str = ""
     files: dict[str, Callable[[str], object]] = field(default_factory=dict)
+    document: dict | None = None
 
     def result_json(self) -> dict:
         return {"protocol": self.protocol, "stopped_by": self.stopped_by, "summary": self.summary, **self.run}
@@ -271,7 +273,8 @@ class ProtocolResult:
                 raise ConfigError(f"{self.protocol}.files", f, "must be <stem>.npz, .json or .txt, "
                                   "not the name of a table or plot")
         with RunDirectory(out, overwrite, protect=protect) as rd:
-            rd.write_text("config.toml", tomli_w.dumps({self.protocol: toml_ready(self.config)}))
+            rd.write_text("config.toml", tomli_w.dumps(toml_ready(
+                self.document if self.document is not None else {self.protocol: self.config})))
             rd.write_json("result.json", self.result_json())
             if self.history is not None:
                 rd.write_text("history.csv", self.history.to_csv())

@@ -472,3 +472,126 @@ class TriaxialSeries(Protocol):
         self.envelope = env
         return ProtocolResult(self.name, dict(self.config), summary, None, tables, figures, run,
                               "every confining pressure tested")
+
+
+# ---------------------------------------------------------------------------------------
+# The config document of `mastic run triaxial`: [specimen], [triaxial], [materials.aggregate]
+# ---------------------------------------------------------------------------------------
+
+#: the stones' contact parameters a triaxial config may override ([materials.aggregate]);
+#: defaults are those the specimen was made with
+AGGREGATE_KEYS = ("youngs_modulus", "poisson_ratio", "friction", "restitution", "rolling_friction")
+
+#: the embedded default of `mastic run triaxial` (no CONFIG): a small AC-13 specimen of
+#: spheres above 4.75 mm and the usual four confining pressures; a few minutes on two cores
+DEFAULT_CONFIG = """\
+[specimen]
+seed = 1
+[specimen.mould]
+diameter = 0.060          # m
+height = 0.060            # m
+[specimen.gradation]
+name = "AC-13"
+cut_size = 0.00475        # m: finer aggregate is mastic
+
+[triaxial]
+confining_pressures = [0.0, 1.0e5, 2.0e5, 4.0e5]   # Pa
+max_axial_strain = 0.04
+inertial_number = 1.0e-3
+"""
+
+
+def _aggregate_keys() -> dict:
+    from protocols.specimen import SECTIONS
+    return {k: SECTIONS["particles"][k] for k in AGGREGATE_KEYS}
+
+
+def stone_material(particles: dict, density: float, overrides: dict | None = None):
+    """The stones' ``dem.Material`` (Hertz–Mindlin) from a specimen's ``[particles]`` keys,
+    its aggregate density (kg/m³) and the overrides of ``[materials.aggregate]``."""
+    from dem.materials import Material
+    from dem.scenefile import validate_table
+    keys = _aggregate_keys()
+    base = validate_table(keys, {k: particles[k] for k in keys if k in particles}, "specimen.particles")
+    over = validate_table(keys, overrides or {}, "materials.aggregate")
+    given = {k: over[k] for k in (overrides or {})}
+    p = {**base, **given}
+    return Material(name="stone", model="hertz", density=float(density), youngs_modulus=p["youngs_modulus"],
+                    poisson_ratio=p["poisson_ratio"], friction=p["friction"], restitution=p["restitution"],
+                    rolling_friction=p["rolling_friction"])
+
+
+def packing_from_specimen(data: dict, material) -> Packing:
+    """A ``Packing`` of a specimen (``protocols.specimen.load_specimen``'s dict or a
+    finished ``Specimen``'s ``specimen_data``): a cylinder mould only."""
+    m = data["header"]["mould"]
+    if m.get("shape") != "cylinder":
+        raise ConfigError("specimen.mould.shape", m.get("shape"), 'a triaxial specimen is a cylinder (shape = "cylinder")')
+    return Packing(np.asarray(data["position"], float), np.asarray(data["radius"], float),
+                   0.5 * float(m["diameter"]), float(m["height"]), material)
+
+
+class TriaxialDocument:
+    """A whole `mastic run triaxial` config: ``[specimen]`` (``file = "specimen.npz"``, or the
+    sections of `mastic specimen make` inline), ``[triaxial]`` (``SERIES_KEYS``) and
+    ``[materials.aggregate]`` (``AGGREGATE_KEYS``). Validated on construction, before Taichi
+    starts; ``run(progress)`` makes the specimen if needed and runs the series."""
+
+    def __init__(self, doc: dict, base_dir: str | None = None):
+        import os
+        from protocols.specimen import Specimen, load_specimen
+        for k in doc:
+            if k not in ("specimen", "triaxial", "materials"):
+                raise ConfigError(k, "…", "unknown table; allowed: [specimen], [triaxial], [materials.aggregate]")
+        mats = doc.get("materials", {})
+        if not isinstance(mats, dict) or any(k != "aggregate" for k in mats):
+            raise ConfigError("materials", list(mats) if isinstance(mats, dict) else mats,
+                              "allowed: [materials.aggregate]")
+        self.overrides = dict(mats.get("aggregate", {}))
+        from dem.scenefile import validate_table
+        validate_table(_aggregate_keys(), self.overrides, "materials.aggregate")
+        spec = doc.get("specimen")
+        if not isinstance(spec, dict):
+            raise ConfigError("specimen", spec, 'a triaxial test needs [specimen] (file = "specimen.npz", or its '
+                              "sections inline as in `mastic specimen make`)")
+        self.specimen_file, self.specimen = None, None
+        if "file" in spec:
+            if len(spec) > 1:
+                raise ConfigError("specimen.file", spec["file"], "give either file or the specimen's sections, not both")
+            path = spec["file"]
+            if base_dir and not os.path.isabs(path):
+                path = os.path.join(base_dir, path)
+            self.specimen_file = load_specimen(path)
+        else:
+            self.specimen = Specimen(spec)
+        # the series' keys, checked now with a placeholder specimen
+        self.series_config = TriaxialSeries(doc.get("triaxial", {}), packing=_PLACEHOLDER).config
+        self.config = {"specimen": spec, "triaxial": self.series_config, "materials": {"aggregate": self.overrides}}
+
+    def run(self, progress=None) -> ProtocolResult:
+        """Make the specimen (inline) or take the file's, run the series; the result carries
+        the specimen's figures and, when made here, its specimen.npz."""
+        files = {}
+        if self.specimen is not None:
+            res = self.specimen.run(progress=None if progress is None else
+                                    (lambda d, t, m: progress(d, t, f"specimen: {m}")))
+            data = self.specimen.specimen_data(self.specimen.sim)
+            particles, density = self.specimen.config["particles"], self.specimen.config["mix"]["aggregate_density"]
+            spec_fig = res.summary
+            from protocols.specimen import write_specimen
+            files["specimen.npz"] = lambda path, data=data: write_specimen(path, data)
+        else:
+            data = self.specimen_file
+            h = data["header"]
+            particles, density = h.get("stone", {}), h["mix"]["aggregate_density"]
+            spec_fig = {k: h["volumetrics"].get(k) for k in ("coarse_volume_fraction", "air_voids_percent")}
+        material = stone_material(particles, density, self.overrides)
+        series = TriaxialSeries(self.series_config, packing=packing_from_specimen(data, material))
+        out = series.run(progress=progress)
+        out.summary["specimen"] = {k: v for k, v in spec_fig.items() if isinstance(v, (int, float, str))}
+        out.document = self.config
+        out.files.update(files)
+        return out
+
+
+_PLACEHOLDER = Packing(np.zeros((1, 3)), np.ones(1), 1.0, 1.0, None)
