@@ -2,16 +2,20 @@
 
 Taichi is initialised once per process; a scene asking for another arch, precision or
 thread mode re-initialises it (``ti.reset``), which invalidates earlier simulations'
-fields. Taichi is not thread-safe: call it from one thread only.
+fields. A new simulation also re-initialises it when no earlier engine is alive any more
+(``hold``), which frees their fields and keeps its kernels' offline-cache keys those of a
+fresh process. Taichi is not thread-safe: call it from one thread only.
 """
 from __future__ import annotations
 
 import contextlib
+import gc
 import io
 import os
 import sys
 import time
 import warnings
+import weakref
 from dataclasses import dataclass
 
 with warnings.catch_warnings():
@@ -38,6 +42,13 @@ class RuntimeConfig:
 _current: RuntimeConfig | None = None
 _backend: str | None = None
 _generation = 0
+# The engines whose fields live in the current runtime (weakly held), and whether any was
+# made since the last init. Taichi frees no field until ti.reset() and numbers every field
+# of a process in one sequence that enters each kernel's offline-cache key, so without a
+# reset every new engine misses the cache and compiles against a growing field tree (a
+# one-ball scene: 5 s warm after a reset, 23 s then 39 s for the 2nd and 3rd engine without)
+_holders: "weakref.WeakSet" = weakref.WeakSet()
+_held = False
 
 
 from .settings import PRECISIONS, check_precision  # noqa: E402 (kept beside its users; Taichi-free for scene files)
@@ -94,15 +105,16 @@ def clear_stale_cache_lock(folder: str, max_age: float = STALE_LOCK_S) -> bool:
 
 def ensure(cfg: RuntimeConfig) -> str:
     """Initialise Taichi for ``cfg`` unless it already is; return the backend in use.
+    Taichi is also re-initialised when every engine registered with ``hold`` is gone.
 
     ``arch = "cuda"`` asks for CUDA and falls back to the CPU with a warning when no GPU
     is present (never ``ti.gpu``, which can crash headless machines).
     """
-    global _current, _backend, _generation
+    global _current, _backend, _generation, _held
     if cfg.arch not in ("cpu", "cuda"):
         raise ConfigError("simulation.arch", cfg.arch, 'allowed: "cpu" or "cuda"')
     real = real_type(cfg.precision)
-    if _current == cfg:
+    if _current == cfg and not (_held and _idle()):
         return _backend
     if _current is not None:
         ti.reset()
@@ -132,7 +144,36 @@ def ensure(cfg: RuntimeConfig) -> str:
                       RuntimeWarning, stacklevel=2)
     _current = cfg
     _generation += 1
+    _held = False
     return _backend
+
+
+def restart() -> str:
+    """Re-initialise Taichi with the current config (or the default one): every field is
+    freed and every simulation made so far is invalid; ``TI_*`` environment settings such
+    as the kernel cache folder are read afresh. Returns the backend in use."""
+    global _current
+    cfg = _current or RuntimeConfig()
+    _current = None          # ensure then calls ti.init, which resets first
+    return ensure(cfg)
+
+
+def hold(engine) -> None:
+    """Register ``engine`` as an owner of fields in the current runtime: while it lives, a
+    later ``ensure`` with the same config keeps the runtime (and its fields) as they are;
+    once no registered engine lives, the next ``ensure`` re-initialises Taichi, which frees
+    the old fields and lets the new engine's kernels load from the offline cache."""
+    global _held
+    _holders.add(engine)
+    _held = True
+
+
+def _idle() -> bool:
+    """Whether no registered engine lives (collecting cycles first: an engine and its
+    simulation refer to each other through wall handles and controllers)."""
+    if len(_holders):
+        gc.collect()
+    return not len(_holders)
 
 
 def generation() -> int:

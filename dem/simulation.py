@@ -89,9 +89,11 @@ class Simulation:
     # ---- engine lifecycle ----------------------------------------------------------------
     def _new_engine(self, caps):
         real = runtime.real_type(self.settings.precision)
-        return Engine(self.model, real, self.gravity, self.skin, caps, self.settings.parallel,
-                      self.settings.grid_levels, position_real=runtime.position_type(self.settings.precision),
-                      lanes=self.settings.lanes)
+        engine = Engine(self.model, real, self.gravity, self.skin, caps, self.settings.parallel,
+                        self.settings.grid_levels, position_real=runtime.position_type(self.settings.precision),
+                        lanes=self.settings.lanes)
+        runtime.hold(engine)     # its fields stay while it lives (runtime.ensure)
+        return engine
 
     def rebuild(self) -> None:
         """Rebuild the neighbour lists, growing any table that is too small."""
