@@ -164,6 +164,7 @@ def test_fused_steps_keep_the_peaks():
             if e.advance(dt, 0.0, int(fused and k < 141), dt):
                 sim.rebuild()
         peaks.append(e.peaks()["overlap_ratio"][0])
+        del sim, e       # gone before the next is built: it loads the same kernels from the cache
     assert peaks[0] == pytest.approx(peaks[1], rel=1e-12)
     assert peaks[0] == pytest.approx(math.sqrt(2650.0 * 4 / 3 * math.pi * R ** 3 / 226.0) / R, rel=0.01)
 
