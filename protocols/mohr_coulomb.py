@@ -129,9 +129,9 @@ def mohr_circles_figure(sigma3: Sequence[float], sigma1: Sequence[float],
                 label=f"c = {envelope.cohesion / 1e6:.3g} MPa, φ = {envelope.friction_angle:.1f}°")
         ax.set_xlabel("normal stress σ (MPa)")
         ax.set_ylabel("shear stress τ (MPa)")
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.set_xlim(left=0.0)
-        ax.set_ylim(bottom=0.0)
+        ax.set_xlim(0.0, float(s1.max()) * 1.05)
+        ax.set_ylim(0.0, 0.6 * float(s1.max()))
+        ax.set_aspect("equal", adjustable="box")     # circles drawn round
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize="small")
         fig.tight_layout()

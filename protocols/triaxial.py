@@ -330,7 +330,10 @@ class TriaxialTest(Protocol):
         ev = 1.0 - (r * r * h) / (self.r0 ** 2 * self.h0)
         s3_target = self.config["confining_pressure"]
         err = (s3 - s3_target) / s3_target if s3_target > 0 else 0.0
-        p = max((s1 + 2.0 * s3) / 3.0, 1e-9 * self.consolidation_pressure)
+        # an unconfined test's mean stress falls to 0 where I means nothing: at least the
+        # consolidation pressure (the seating pressure) is used there
+        p = max((s1 + 2.0 * s3) / 3.0, self.consolidation_pressure if self.config["confining_pressure"] <= 0 else 0.0,
+                1e-9 * self.consolidation_pressure)
         inertial = stress_strain.inertial_number(self.rate, self.packing.d50, self.packing.material.density, p)
         q = s1 - s3
         self.rows.append([sim.time, ea, ev, s1, s3, q, err, inertial, cn, lw1, lw3, h, r])
@@ -497,7 +500,7 @@ cut_size = 0.00475        # m: finer aggregate is mastic
 [triaxial]
 confining_pressures = [0.0, 1.0e5, 2.0e5, 4.0e5]   # Pa
 max_axial_strain = 0.04
-inertial_number = 1.0e-3
+inertial_number = 8.0e-4
 """
 
 
