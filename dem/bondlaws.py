@@ -26,15 +26,24 @@ first rule that reaches it wins.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from .contact import burgers, contact_bond, parallel_bond
 from .errors import ConfigError
 
-KIND_CONTACT, KIND_PARALLEL, KIND_BURGERS = 0, 1, 2
-KINDS = {"contact": KIND_CONTACT, "parallel": KIND_PARALLEL, "burgers": KIND_BURGERS}
+# the bond laws, each declared in its module in dem/contact/ (keys, units, defaults, ranges)
+BOND_KINDS = {law.name: law for law in (contact_bond.LAW, parallel_bond.LAW, burgers.LAW)}
+KINDS = {name: law.code for name, law in BOND_KINDS.items()}
+KIND_CONTACT, KIND_PARALLEL, KIND_BURGERS = KINDS["contact"], KINDS["parallel"], KINDS["burgers"]
+# every bond key, the first declaration of a name shared by two kinds (the strengths) kept
+BOND_PARAMS = {}
+for _law in BOND_KINDS.values():
+    for _p in _law.params:
+        BOND_PARAMS.setdefault(_p.name, _p)
 INTACT, BROKEN_TENSION, BROKEN_SHEAR = 0, 1, 2
 
 # stand-in for "never" in the engine's tables (fits f32; fast-math kernels avoid inf)
@@ -51,116 +60,48 @@ P_MU = 17                                   # slider friction coefficient (BIG: 
 P_TENSION = 18                              # 1: tension allowed, 0: cut-off
 N_PAR = 19
 
-_STIFF = "must be a number > 0"
+
+def _validate(self, where: str) -> None:
+    """Raise ConfigError naming ``where.key`` for a bad or missing value."""
+    if self.kind not in KINDS:
+        raise ConfigError(f"{where}.kind", self.kind, "allowed: " + ", ".join(f'"{k}"' for k in KINDS))
+    for p in BOND_KINDS[self.kind].params:
+        p.check(getattr(self, p.name), f"{where}.{p.name}", f" for {self.kind} bonds")
 
 
-@dataclass
-class BondLaw:
-    """Parameters of one bond rule (SI). Which keys apply depends on ``kind``.
+def _code(self) -> int:
+    return KINDS[self.kind]
 
-    contact:  normal_strength, shear_strength (N; inf: unbreakable). The stiffnesses are
-              those of the pair's linear contact law.
-    parallel: radius_multiplier λ (-), bond_normal_stiffness k̄n, bond_shear_stiffness k̄s
-              (Pa/m, stiffness per area), tensile_strength σ̄c, cohesion τ̄c (Pa; inf:
-              unbreakable).
-    burgers:  normal_/shear_ kelvin_stiffness Kk, maxwell_stiffness Km (N/m; Kk may be inf
-              to drop the Kelvin element), kelvin_viscosity Ck, maxwell_viscosity Cm
-              (N·s/m; inf removes that dashpot), friction μ of the shear slider (inf: no
-              slider), tension (allow tensile force; false: cut-off at zero),
-              normal_strength, shear_strength (N; inf: unbreakable).
-    """
-    kind: str
-    normal_strength: float = math.inf
-    shear_strength: float = math.inf
-    radius_multiplier: float = 1.0
-    bond_normal_stiffness: float | None = None
-    bond_shear_stiffness: float | None = None
-    tensile_strength: float = math.inf
-    cohesion: float = math.inf
-    normal_kelvin_stiffness: float | None = None
-    normal_kelvin_viscosity: float | None = None
-    normal_maxwell_stiffness: float | None = None
-    normal_maxwell_viscosity: float | None = None
-    shear_kelvin_stiffness: float | None = None
-    shear_kelvin_viscosity: float | None = None
-    shear_maxwell_stiffness: float | None = None
-    shear_maxwell_viscosity: float | None = None
-    friction: float = math.inf
-    tension: bool = True
 
-    KEYS = {KIND_CONTACT: ("normal_strength", "shear_strength"),
-            KIND_PARALLEL: ("radius_multiplier", "bond_normal_stiffness", "bond_shear_stiffness",
-                            "tensile_strength", "cohesion"),
-            KIND_BURGERS: ("normal_kelvin_stiffness", "normal_kelvin_viscosity", "normal_maxwell_stiffness",
-                           "normal_maxwell_viscosity", "shear_kelvin_stiffness", "shear_kelvin_viscosity",
-                           "shear_maxwell_stiffness", "shear_maxwell_viscosity", "friction", "tension",
-                           "normal_strength", "shear_strength")}
+def _row(self) -> list[float]:
+    """The group row uploaded to the engine (``N_PAR`` columns)."""
+    r = [0.0] * N_PAR
+    r[P_KIND] = float(self.code)
+    big = lambda v: BIG if (v is None or not math.isfinite(v)) else float(v)   # noqa: E731
+    r[P_NSTR], r[P_SSTR] = big(self.normal_strength), big(self.shear_strength)
+    if self.code == KIND_PARALLEL:
+        r[P_PKN], r[P_PKS] = float(self.bond_normal_stiffness), float(self.bond_shear_stiffness)
+        r[P_PTEN], r[P_PCOH] = big(self.tensile_strength), big(self.cohesion)
+    if self.code == KIND_BURGERS:
+        for base, d in ((P_BN, "normal"), (P_BS, "shear")):
+            kk, ck = getattr(self, f"{d}_kelvin_stiffness"), getattr(self, f"{d}_kelvin_viscosity")
+            km, cm = getattr(self, f"{d}_maxwell_stiffness"), getattr(self, f"{d}_maxwell_viscosity")
+            r[base + 0] = 1.0 / km
+            r[base + 1] = 0.0 if math.isinf(kk) else 1.0 / kk
+            r[base + 2] = 0.0 if math.isinf(kk) else kk
+            r[base + 3] = BIG if math.isinf(kk) else (0.0 if math.isinf(ck) else kk / ck)
+            r[base + 4] = 0.0 if math.isinf(cm) else 1.0 / cm
+        r[P_MU] = big(self.friction)
+        r[P_TENSION] = 1.0 if self.tension else 0.0
+    return r
 
-    @property
-    def code(self) -> int:
-        return KINDS[self.kind]
 
-    def validate(self, where: str) -> None:
-        """Raise ConfigError naming ``where.key`` for a bad or missing value."""
-        if self.kind not in KINDS:
-            raise ConfigError(f"{where}.kind", self.kind, 'allowed: "contact", "parallel" or "burgers"')
-        code = self.code
-
-        def num(key, allow_inf, unit, required=True, zero_ok=False):
-            v = getattr(self, key)
-            if v is None:
-                if required:
-                    raise ConfigError(f"{where}.{key}", None, f"is required for {self.kind} bonds ({unit})")
-                return
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v):
-                raise ConfigError(f"{where}.{key}", v, f"must be a number ({unit})")
-            ok = (v >= 0 if zero_ok else v > 0) and (allow_inf or math.isfinite(v))
-            if not ok:
-                tail = ", inf allowed" if allow_inf else ""
-                raise ConfigError(f"{where}.{key}", v, f"{_STIFF if not zero_ok else 'must be ≥ 0'} ({unit}{tail})")
-
-        if code == KIND_CONTACT:
-            num("normal_strength", True, "N")
-            num("shear_strength", True, "N")
-        elif code == KIND_PARALLEL:
-            num("radius_multiplier", False, "-")
-            num("bond_normal_stiffness", False, "Pa/m")
-            num("bond_shear_stiffness", False, "Pa/m")
-            num("tensile_strength", True, "Pa")
-            num("cohesion", True, "Pa")
-        else:
-            for d in ("normal", "shear"):
-                num(f"{d}_kelvin_stiffness", True, "N/m")
-                num(f"{d}_kelvin_viscosity", True, "N·s/m (inf removes the dashpot)")
-                num(f"{d}_maxwell_stiffness", False, "N/m")
-                num(f"{d}_maxwell_viscosity", True, "N·s/m (inf removes the dashpot)")
-            num("friction", True, "-", zero_ok=True)
-            num("normal_strength", True, "N")
-            num("shear_strength", True, "N")
-            if not isinstance(self.tension, bool):
-                raise ConfigError(f"{where}.tension", self.tension, "must be true or false")
-
-    def row(self) -> list[float]:
-        """The group row uploaded to the engine (``N_PAR`` columns)."""
-        r = [0.0] * N_PAR
-        r[P_KIND] = float(self.code)
-        big = lambda v: BIG if (v is None or not math.isfinite(v)) else float(v)   # noqa: E731
-        r[P_NSTR], r[P_SSTR] = big(self.normal_strength), big(self.shear_strength)
-        if self.code == KIND_PARALLEL:
-            r[P_PKN], r[P_PKS] = float(self.bond_normal_stiffness), float(self.bond_shear_stiffness)
-            r[P_PTEN], r[P_PCOH] = big(self.tensile_strength), big(self.cohesion)
-        if self.code == KIND_BURGERS:
-            for base, d in ((P_BN, "normal"), (P_BS, "shear")):
-                kk, ck = getattr(self, f"{d}_kelvin_stiffness"), getattr(self, f"{d}_kelvin_viscosity")
-                km, cm = getattr(self, f"{d}_maxwell_stiffness"), getattr(self, f"{d}_maxwell_viscosity")
-                r[base + 0] = 1.0 / km
-                r[base + 1] = 0.0 if math.isinf(kk) else 1.0 / kk
-                r[base + 2] = 0.0 if math.isinf(kk) else kk
-                r[base + 3] = BIG if math.isinf(kk) else (0.0 if math.isinf(ck) else kk / ck)
-                r[base + 4] = 0.0 if math.isinf(cm) else 1.0 / cm
-            r[P_MU] = big(self.friction)
-            r[P_TENSION] = 1.0 if self.tension else 0.0
-        return r
+BondLaw = dataclasses.make_dataclass(
+    "BondLaw", [("kind", str)] + [(p.name, object, field(default=p.default)) for p in BOND_PARAMS.values()],
+    namespace={"validate": _validate, "code": property(_code), "row": _row, "__module__": __name__,
+               "KEYS": {law.code: tuple(p.name for p in law.params) for law in BOND_KINDS.values()},
+               "__doc__": "Parameters of one bond rule (SI); which keys apply depends on ``kind``: those its "
+                          "law declares (dem/contact/contact_bond.py, parallel_bond.py, burgers.py)."})
 
 
 @dataclass

@@ -10,9 +10,10 @@ import os
 
 import numpy as np
 
-from .bondlaws import BondRule, KIND_BURGERS, KIND_CONTACT, KIND_PARALLEL, install as install_bonds, make_law
+from .bondlaws import BOND_KINDS, BondRule, install as install_bonds, make_law
 from .errors import ConfigError
-from .materials import Material, build_table, MODEL_LINEAR, MODEL_HERTZ
+from .contact.registry import feature_flags
+from .materials import Material, build_table
 from .model import Features, Model, Walls
 
 
@@ -348,12 +349,9 @@ class SceneBuilder:
         needed = {(a, b) for a in ball_mats for b in ball_mats | wall_mats}
         table = build_table(self.materials, self.pair_overrides, needed)
         used = [table.laws[a][b] for a, b in needed]
+        flags = feature_flags(used)
         feats = Features(
-            linear=any(l.model == MODEL_LINEAR for l in used),
-            hertz=any(l.model == MODEL_HERTZ for l in used),
-            rolling=any(l.rolling_friction > 0 for l in used),
-            friction=any(l.friction > 0 for l in used),
-            viscous=any(l.eta > 0 or l.eta_t > 0 for l in used),
+            contact=frozenset(f for f, on in flags.items() if on),
             planes=counts["plane"], cylinders=counts["cylinder"], meshes=counts["mesh"],
             energy=bool(energy), local_damping=local_damping > 0)
         body = np.zeros((n, 3))
@@ -365,8 +363,9 @@ class SceneBuilder:
             bonds = install_bonds(self._bond_rules, pos, radius, bmat, lambda nm, key: mat(nm, key),
                                   lambda a, b: table.laws[a][b], body=clumps.ball_clump)
             kinds = set(int(k) for k in bonds.kind)
-            feats = dataclasses.replace(feats, bonds=bonds.count > 0, contact_bonds=KIND_CONTACT in kinds,
-                                        parallel_bonds=KIND_PARALLEL in kinds, burgers=KIND_BURGERS in kinds)
+            # each bond law's flag (contact_bonds, parallel_bonds, burgers), from its declaration
+            feats = dataclasses.replace(feats, bonds=bonds.count > 0,
+                                        **{law.flag: law.code in kinds for law in BOND_KINDS.values()})
         return Model(radius=radius, mass=mass, inertia=inertia, material=bmat, position=pos, velocity=vel,
                      angular_velocity=omg, materials=table, walls=walls, features=feats, body_force=body,
                      clumps=clumps, bonds=bonds)

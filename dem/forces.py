@@ -4,7 +4,7 @@ The pair pass evaluates ``lanes`` pairs per iteration (4 on the CPU, 1 on a GPU,
 threads are lanes already) and leaves each pair's result in the pair table; every ball then
 gathers its own side (row, transposed row and wall contacts) in the final kick. Each phase
 is a ``ti.func`` whose loop becomes a parallel task when the step kernel inlines it.
-Features absent from the scene (friction, rolling, walls of a kind, two contact models,
+Features absent from the scene (contact laws, walls of a kind, two spring models,
 several materials, energy tracking) are removed at compile time with ``ti.static``.
 """
 import taichi as ti
@@ -12,6 +12,8 @@ import taichi as ti
 from . import pairtable
 
 from .contact.lanes import scale, norm_sqr, cross, pick, column, one_lane
+from .contact import rolling
+from .contact.registry import used_addons
 from .contact.response import respond
 from .contact.springs import spring, normal_strain_energy
 from .walls import closest_on_triangle, cylinder_contact
@@ -25,8 +27,7 @@ class ForceKernels:
 
     @ti.func
     def _respond(self, law, n, delta, r_eff, m_eff, v_rel, v_damp, w_rel, xi, mr, dt):
-        return respond(law, n, delta, r_eff, m_eff, v_rel, v_damp, w_rel, xi, mr, dt,
-                       ti.static(self.features.linear), ti.static(self.features.hertz), ti.static(self.features.friction), ti.static(self.features.rolling))
+        return respond(law, n, delta, r_eff, m_eff, v_rel, v_damp, w_rel, xi, mr, dt, self.features)
 
     @ti.func
     def _pair_forces(self, dt, L: ti.template()):
@@ -317,13 +318,14 @@ class ForceKernels:
 
     @ti.func
     def _strain(self, law, r_eff, delta, xi, mr):
-        """Elastic energy (J) stored in one contact: normal, shear and rolling springs."""
-        e = normal_strain_energy(law, r_eff, delta, ti.static(self.features.linear), ti.static(self.features.hertz))
+        """Elastic energy (J) stored in one contact: normal, shear and rolling springs, and the
+        potential of added normal forces (cohesion's is negative)."""
+        e = normal_strain_energy(law, r_eff, delta, self.features)
+        for a in ti.static(used_addons(self.features, "normal_force")):
+            e += a.ti.energy(law, r_eff, delta)
         if ti.static(self.features.friction):
-            fe, sn, st = spring(law, r_eff, delta, ti.static(self.features.linear), ti.static(self.features.hertz))
+            fe, sn, st = spring(law, r_eff, delta, self.features)
             e += 0.5 * st * xi.norm_sqr()
             if ti.static(self.features.rolling):
-                kr = st * r_eff * r_eff
-                if kr > 0.0:
-                    e += 0.5 * mr.norm_sqr() / kr
+                e += rolling.LAW.ti.energy(st, r_eff, mr)
         return e

@@ -10,17 +10,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .clumps import ClumpSet
+from .contact.registry import FLAGS as _CONTACT_FLAGS
 from .materials import MaterialTable
 
 
 @dataclass(frozen=True)
 class Features:
-    """What a scene contains; kernels are specialised on these at compile time."""
-    linear: bool
-    hertz: bool
-    rolling: bool
-    friction: bool
-    viscous: bool
+    """What a scene contains; kernels are specialised on these at compile time.
+
+    ``contact`` holds the contact laws' flags the scene needs (those the laws in
+    ``dem/contact/`` declare, ``registry.FLAGS``: linear, hertz, friction, viscous, rolling,
+    cohesion, …); each reads as an attribute, ``features.rolling``."""
     planes: int
     cylinders: int
     meshes: int
@@ -33,6 +33,13 @@ class Features:
     contact_bonds: bool = False
     parallel_bonds: bool = False
     burgers: bool = False
+    contact: frozenset = frozenset()
+
+    def __getattr__(self, name):
+        # only reached for names that are not fields: a contact law's flag
+        if name in _CONTACT_FLAGS:
+            return name in self.contact
+        raise AttributeError(name)
 
     @property
     def walls(self) -> bool:

@@ -128,13 +128,13 @@ class ProbeKernels:
                     if delta > 0.0:
                         m_eff = mi * self.mass[j] / (mi + self.mass[j])
                         law = self.laws[self.material[i], self.material[j]]
-                        fe, sn, st = spring(law, ri * rj / (ri + rj), delta, ti.static(self.features.linear), ti.static(self.features.hertz))
+                        fe, sn, st = spring(law, ri * rj / (ri + rj), delta, self.features)
                         crit = ti.min(crit, self._crit(m_eff, sn, st))
                 for k in range(self.wrow_start[i], self.wrow_start[i + 1]):
                     delta, n, v, mat = self.wall_geometry(i, self.went_wall[k])
                     if delta > 0.0:
                         law = self.laws[self.material[i], mat]
-                        fe, sn, st = spring(law, ri, delta, ti.static(self.features.linear), ti.static(self.features.hertz))
+                        fe, sn, st = spring(law, ri, delta, self.features)
                         crit = ti.min(crit, self._crit(mi, sn, st))
             ti.atomic_min(self.scratch[0], crit)
         if ti.static(self.features.bonds):

@@ -15,6 +15,8 @@ import numpy as np
 
 from .builder import SceneBuilder
 from .errors import ConfigError
+from .contact import registry
+from .contact.law import range_text
 from .materials import Material, foreign_keys
 from .measure import Region, region_from_config
 from .settings import PRECISIONS, Settings
@@ -38,12 +40,7 @@ class Key:
 
     def allowed(self) -> str:
         """The allowed range as text, e.g. "> 0 and ≤ 1 (m/s)" ("" when unbounded)."""
-        parts = []
-        if self.min is not None:
-            parts.append(f"{'>' if self.min_open else '≥'} {self.min:g}")
-        if self.max is not None:
-            parts.append(f"≤ {self.max:g}")
-        return " and ".join(parts) + (f" ({self.unit})" if parts and self.unit != "-" else "")
+        return range_text(self.min, self.max, self.min_open, False, self.unit)
 
     def in_range(self, value: float) -> bool:
         if self.min is not None and not (value > self.min if self.min_open else value >= self.min):
@@ -70,30 +67,21 @@ SIM = {
     "threads": Key("str", "auto", "-", "kernel loops on all CPU threads or one (auto: all from 15 000 balls)",
                    ("auto", "parallel", "serial")),
 }
+def _law_key(unit: str, doc: str, default=None, inf: bool = False) -> Key:
+    return Key("float|inf" if inf else "float", default, unit, doc)
+
+
+# the material and pair keys are those the contact laws declare (dem/contact/registry.py)
 MATERIAL = {
     "name": Key("str", REQUIRED, "-", "material name, referenced by balls, walls and pairs"),
-    "model": Key("str", "hertz", "-", "contact model", ("hertz", "linear")),
+    "model": Key("str", "hertz", "-", "contact model", tuple(registry.MODELS)),
     "density": Key("float", 2650.0, "kg/m³", "solid density (balls)"),
-    "youngs_modulus": Key("float|inf", 7.0e10, "Pa", "Young's modulus E (hertz); inf for rigid"),
-    "poisson_ratio": Key("float", 0.25, "-", "Poisson's ratio ν, -1 < ν < 0.5 (hertz)"),
-    "normal_stiffness": Key("float|inf", 1.0e6, "N/m", "normal spring stiffness kn (linear; in series per pair)"),
-    "shear_stiffness": Key("float|inf", 1.0e6, "N/m", "shear spring stiffness ks (linear; in series per pair)"),
-    "friction": Key("float", 0.5, "-", "Coulomb friction coefficient μ ≥ 0 (pair: the smaller)"),
-    "restitution": Key("float", 1.0, "-", "coefficient of restitution 0 < e ≤ 1; sets viscous contact damping"),
-    "rolling_friction": Key("float", 0.0, "-", "rolling resistance coefficient μr ≥ 0 (PFC rrlinear)"),
-    "shear_damping_ratio": Key("float", None, "-", "critical damping ratio of the shear dashpot (default: as normal)"),
+    **{p.name: _law_key(p.unit, p.doc, p.default, p.inf) for p in registry.PARAMS.values()},
 }
 PAIR = {
     "materials": Key("pair", REQUIRED, "-", "the two material names"),
-    "model": Key("str", None, "-", "contact model of the pair", ("hertz", "linear")),
-    "normal_stiffness": Key("float", None, "N/m", "kn of the pair (linear)"),
-    "shear_stiffness": Key("float", None, "N/m", "ks of the pair (linear)"),
-    "effective_modulus": Key("float", None, "Pa", "E* of the pair (hertz)"),
-    "effective_shear_modulus": Key("float", None, "Pa", "G* of the pair (hertz)"),
-    "friction": Key("float", None, "-", "μ of the pair"),
-    "restitution": Key("float", None, "-", "e of the pair"),
-    "rolling_friction": Key("float", None, "-", "μr of the pair"),
-    "shear_damping_ratio": Key("float", None, "-", "ζt of the pair"),
+    "model": Key("str", None, "-", "contact model of the pair", tuple(registry.MODELS)),
+    **{key: _law_key(c.unit, c.doc) for key, c in registry.pair_keys().items()},
 }
 BALL = {
     "material": Key("str", None, "-", "material name (may be omitted when only one is defined)"),
@@ -167,31 +155,27 @@ HISTORY = {
     "every": Key("int", 1, "-", "steps between history rows"),
     "record": Key("list[str]", [], "-", "recorder names (see below)"),
 }
-BOND = {
-    "kind": Key("str", REQUIRED, "-", "bond law: contact (PFC linearcbond), parallel (linearpbond) or burgers "
-                "(viscoelastic link)", ("contact", "parallel", "burgers")),
-    "gap": Key("float", None, "m", "bond every pair whose surface gap is at most this (overlaps included)"),
-    "materials": Key("pair", None, "-", "only between these two materials (default: any)"),
-    "region": Key("str", None, "-", "only bonds whose centre lies in this [[measurements]] region"),
-    "pairs": Key("list[pair_int]", None, "-", "explicit [i, j] ball index pairs instead of gap"),
-    "normal_strength": Key("float|inf", math.inf, "N", "contact/burgers: tensile force that breaks the bond"),
-    "shear_strength": Key("float|inf", math.inf, "N", "contact/burgers: shear force that breaks the bond"),
-    "radius_multiplier": Key("float", 1.0, "-", "parallel: bond radius λ·min(R1, R2), λ > 0"),
-    "bond_normal_stiffness": Key("float", None, "Pa/m", "parallel: normal stiffness per area k̄n"),
-    "bond_shear_stiffness": Key("float", None, "Pa/m", "parallel: shear stiffness per area k̄s"),
-    "tensile_strength": Key("float|inf", math.inf, "Pa", "parallel: σ̄c, breaks when F̄n/A + |M̄s|R̄/I ≥ σ̄c"),
-    "cohesion": Key("float|inf", math.inf, "Pa", "parallel: τ̄c, breaks when |F̄s|/A + |M̄n|R̄/J ≥ τ̄c"),
-    "normal_kelvin_stiffness": Key("float|inf", None, "N/m", "burgers: Kelvin spring Kk, normal (inf: no Kelvin)"),
-    "normal_kelvin_viscosity": Key("float|inf", None, "N·s/m", "burgers: Kelvin dashpot Ck, normal (inf: none)"),
-    "normal_maxwell_stiffness": Key("float", None, "N/m", "burgers: Maxwell spring Km, normal"),
-    "normal_maxwell_viscosity": Key("float|inf", None, "N·s/m", "burgers: Maxwell dashpot Cm, normal (inf: none)"),
-    "shear_kelvin_stiffness": Key("float|inf", None, "N/m", "burgers: Kelvin spring Kk, shear"),
-    "shear_kelvin_viscosity": Key("float|inf", None, "N·s/m", "burgers: Kelvin dashpot Ck, shear"),
-    "shear_maxwell_stiffness": Key("float", None, "N/m", "burgers: Maxwell spring Km, shear"),
-    "shear_maxwell_viscosity": Key("float|inf", None, "N·s/m", "burgers: Maxwell dashpot Cm, shear"),
-    "friction": Key("float|inf", math.inf, "-", "burgers: shear slider |Fs| ≤ μ·Fn (inf: no slider)"),
-    "tension": Key("bool", True, "-", "burgers: carry tension (false: cut-off at zero force)"),
-}
+def _bond_keys() -> dict:
+    """The [[bonds]] keys: the installation rule's, then those the bond laws declare
+    (dem/contact/contact_bond.py, parallel_bond.py, burgers.py), each once, its doc naming
+    the kinds that read it."""
+    from .bondlaws import BOND_KINDS, BOND_PARAMS
+    keys = {
+        "kind": Key("str", REQUIRED, "-", "bond law: contact (PFC linearcbond), parallel (linearpbond) or burgers "
+                    "(viscoelastic link)", tuple(BOND_KINDS)),
+        "gap": Key("float", None, "m", "bond every pair whose surface gap is at most this (overlaps included)"),
+        "materials": Key("pair", None, "-", "only between these two materials (default: any)"),
+        "region": Key("str", None, "-", "only bonds whose centre lies in this [[measurements]] region"),
+        "pairs": Key("list[pair_int]", None, "-", "explicit [i, j] ball index pairs instead of gap"),
+    }
+    for name, p in BOND_PARAMS.items():
+        kinds = "/".join(k for k, law in BOND_KINDS.items() if any(q.name == name for q in law.params))
+        kind = "bool" if p.kind == "bool" else ("float|inf" if p.inf else "float")
+        keys[name] = Key(kind, p.default, p.unit, f"{kinds}: {p.doc}")
+    return keys
+
+
+BOND = _bond_keys()
 OUTPUT = {
     "checkpoint": Key("bool", True, "-", "write checkpoint.npz (full state) at the end"),
 }

@@ -2,9 +2,10 @@
 
 For every ball material (its smallest, lightest ball) and every partner material it can
 touch (balls and walls), the stiffest contact mode gives √(m*/sn) in the normal direction
-and √(m*/(3.5 st)) in the tangential–rotational one (solid sphere). Linear springs are
-constant; Hertz stiffness grows with overlap, so it is evaluated at the largest of the
-current overlap and the Hertz impact overlap at a reference speed (twice the fastest ball,
+and √(m*/(3.5 st)) in the tangential–rotational one (solid sphere). The pair's spring model
+(``dem/contact/``) gives sn and st at an overlap (``stiffness``) and the overlap an impact
+reaches (``impact_overlap``; zero for linear springs, whose stiffness is constant; for
+Hertz, whose stiffness grows with overlap, at a reference speed: twice the fastest ball,
 plus the fastest wall, plus the free-fall speed across the scene).
 """
 from __future__ import annotations
@@ -13,23 +14,13 @@ import math
 
 import numpy as np
 
-from .materials import MODEL_HERTZ
 from .model import Model
 
 SPHERE_TANGENTIAL = 3.5
 
 
-def hertz_impact_overlap(m_eff: float, r_eff: float, e_star: float, speed: float) -> float:
-    """Peak overlap (m) of an elastic Hertz impact at approach ``speed`` (m/s)."""
-    return (15.0 * m_eff * speed ** 2 / (16.0 * e_star * math.sqrt(r_eff))) ** 0.4
-
-
 def _mode_step(law, m_eff: float, r_eff: float, delta: float, friction: bool) -> float:
-    if law.model == MODEL_HERTZ:
-        a = math.sqrt(r_eff * max(delta, 1e-12 * r_eff))
-        sn, st = 2.0 * law.e_star * a, 8.0 * law.g_star * a
-    else:
-        sn, st = law.kn, law.ks
+    sn, st = law.law.stiffness(law, r_eff, delta)
     dt = math.sqrt(m_eff / sn)
     if friction and law.friction > 0 and st > 0:
         dt = min(dt, math.sqrt(m_eff / (SPHERE_TANGENTIAL * st)))
@@ -70,6 +61,6 @@ def critical_step(model: Model, gravity, speed: float | None = None) -> float:
                 sel_b = model.material == b
                 rb, mb = float(model.radius[sel_b].min()), float(model.mass[sel_b].min())
                 r_eff, m_eff = r * rb / (r + rb), m * mb / (m + mb)
-            delta = hertz_impact_overlap(m_eff, r_eff, law.e_star, speed) if law.model == MODEL_HERTZ else 0.0
+            delta = law.law.impact_overlap(law, m_eff, r_eff, speed)
             best = min(best, _mode_step(law, m_eff, r_eff, delta, model.features.friction))
     return best

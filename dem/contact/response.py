@@ -1,13 +1,19 @@
-"""Full contact response: spring–dashpot normal force, Coulomb tangential spring with
-history, and rolling resistance (PFC rrlinear). Shared by ball–ball and ball–wall contacts.
+"""Full contact response: the pair's spring model with its dashpot (and the model's
+tension cut-off), added normal forces (cohesion), the Coulomb tangential spring with history
+(``coulomb.py``) and rolling resistance (``rolling.py``). Shared by ball–ball and ball–wall
+contacts; which laws it contains is decided at compile time by the scene's ``Features``.
 
 Written for L contacts side by side (``lanes``): per-contact scalars are L-vectors,
 3-vectors 3 × L matrices; a single contact is one lane.
 """
 import taichi as ti
 
+from . import rolling
 from .lanes import scale, dot, norm_sqr, pick, col
-from .springs import spring, COL_MU, COL_ETA, COL_MUR, COL_ETA_TN
+from .registry import column, used_addons
+from .springs import no_tension, spring
+
+COL_MU, COL_ETA, COL_ETA_TN = column("friction"), column("eta"), column("eta_t_normal")
 
 
 @ti.func
@@ -23,9 +29,7 @@ def onto_plane(h, n):
 
 
 @ti.func
-def respond(law, n, delta, r_eff, m_eff, v_rel, v_damp, w_rel, xi, mr, dt,
-            LINEAR: ti.template(), HERTZ: ti.template(), FRICTION: ti.template(),
-            ROLLING: ti.template()):
+def respond(law, n, delta, r_eff, m_eff, v_rel, v_damp, w_rel, xi, mr, dt, feats: ti.template()):
     """Force on body i (N), rolling moment on i (N·m) and updated histories, lane by lane.
 
     law: one pair-law row for all lanes, or ncol × L (a row per lane); n: unit normals from
@@ -33,23 +37,28 @@ def respond(law, n, delta, r_eff, m_eff, v_rel, v_damp, w_rel, xi, mr, dt,
     v_rel: velocity of i's contact point minus j's over the step (m/s); v_damp: the same at
     the end of the step, seen by the dashpots (m/s); w_rel: ω_i − ω_j (rad/s);
     xi: tangential spring displacement (m); mr: rolling moment (N·m); dt: s.
-    Returns (force_i, moment_i, fn, xi, mr, damping_work, friction_work) per lane.
-    The shear dashpot acts only while the contact sticks. A lane without contact must be
-    masked by the caller (delta = 0 there gives no elastic force, but dashpots may act).
+    feats: the scene's ``Features`` (the laws compiled in).
+    Returns (force_i, moment_i, fn, xi, mr, damping_work, friction_work) per lane, fn the
+    repulsive normal force (N) the Coulomb and rolling limits use. The shear dashpot acts
+    only while the contact sticks. A lane without contact must be masked by the caller
+    (delta = 0 there gives no elastic force, but dashpots may act).
     """
-    fe, sn, st = spring(law, r_eff, delta, LINEAR, HERTZ)
+    fe, sn, st = spring(law, r_eff, delta, feats)
     vn = dot(v_rel, n)
     vdn = dot(v_damp, n)
     root_mk = ti.sqrt(m_eff * sn)   # the shear dashpot scales with it too (COL_ETA_TN)
     gn = col(law, COL_ETA) * root_mk
-    fn = ti.max(fe + gn * vdn, 0.0)         # no tension across a frictional contact
+    fn = no_tension(law, fe + gn * vdn, feats)   # the spring model's choice
     # dashpot work (J), ≥ 0 up to the cut-off: the force acts through the kicks around the
     # end of the step, so its work is taken with the end-of-step velocity it was made from
     e_damp = (fn - fe) * vdn * dt
     e_fric = fn * 0.0
-    force = -scale(fn, n)
+    f_net = fn
+    for a in ti.static(used_addons(feats, "normal_force")):
+        f_net = f_net - a.ti.normal_force(law, r_eff, delta)   # cohesion: tension after the cut-off
+    force = -scale(f_net, n)
     moment = n * 0.0
-    if ti.static(FRICTION):
+    if ti.static(feats.friction):
         vt = v_rel - scale(vn, n)
         vdt = v_damp - scale(vdn, n)
         xi_old = onto_plane(xi, n)
@@ -75,20 +84,8 @@ def respond(law, n, delta, r_eff, m_eff, v_rel, v_damp, w_rel, xi, mr, dt,
             e_fric = ti.select(slip, slid, e_fric)
             xi = new_xi
         force += ft
-        if ti.static(ROLLING):
-            kr = st * r_eff * r_eff
-            wb = w_rel - scale(dot(w_rel, n), n)
-            mr_old = onto_plane(mr, n)
-            mr = mr_old - scale(kr, wb) * dt
-            mlim = col(law, COL_MUR) * r_eff * fn
-            mrn = ti.sqrt(norm_sqr(mr))
-            over = mrn > mlim
-            if over.any():
-                scaled = scale(mlim / ti.max(mrn, 1e-300), mr)
-                # as for the slider: work on the rolling spring less what it kept
-                rolled = (-0.5 * dot(mr_old + scaled, wb) * dt
-                          - 0.5 * (norm_sqr(scaled) - norm_sqr(mr_old)) / ti.max(kr, 1e-300))
-                e_fric += ti.select(over & (kr > 0.0), rolled, 0.0)
-                mr = pick(over, scaled, mr)
+        if ti.static(feats.rolling):
+            mr, e_roll = rolling.LAW.ti.rolling(law, n, r_eff, fn, st, w_rel, mr, dt)
+            e_fric += e_roll
             moment = mr
     return force, moment, fn, xi, mr, e_damp, e_fric

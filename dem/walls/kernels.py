@@ -48,8 +48,7 @@ class WallKernels:
                     g = self.went_wall[k]
                     delta, n, v, mat = self.wall_geometry(i, g)
                     if delta > 0.0:
-                        fe, sn, st = spring(self.laws[self.material[i], mat], ri, delta,
-                                            ti.static(self.features.linear), ti.static(self.features.hertz))
+                        fe, sn, st = spring(self.laws[self.material[i], mat], ri, delta, self.features)
                         self.wall_contact_count[g] += 1
                         self.wall_stiffness_sum[g] += sn
                         if ti.static(self.features.cylinders > 0):
