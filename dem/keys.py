@@ -23,12 +23,8 @@ class Key:
 
     def allowed(self) -> str:
         """The allowed range as text, e.g. "> 0 and ≤ 1 (m/s)" ("" when unbounded)."""
-        parts = []
-        if self.min is not None:
-            parts.append(f"{'>' if self.min_open else '≥'} {self.min:g}")
-        if self.max is not None:
-            parts.append(f"≤ {self.max:g}")
-        return " and ".join(parts) + (f" ({self.unit})" if parts and self.unit != "-" else "")
+        from .contact.law import range_text
+        return range_text(self.min, self.max, self.min_open, False, self.unit)
 
     def in_range(self, value: float) -> bool:
         if self.min is not None and not (value > self.min if self.min_open else value >= self.min):

@@ -10,17 +10,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .clumps import ClumpSet
+from .contact.registry import FLAGS as _CONTACT_FLAGS
 from .materials import MaterialTable
 
 
 @dataclass(frozen=True)
 class Features:
-    """What a scene contains; kernels are specialised on these at compile time."""
-    linear: bool
-    hertz: bool
-    rolling: bool
-    friction: bool
-    viscous: bool
+    """What a scene contains; kernels are specialised on these at compile time.
+
+    ``contact`` holds the contact laws' flags the scene needs (those the laws in
+    ``dem/contact/`` declare, ``registry.FLAGS``: linear, hertz, friction, viscous, rolling,
+    cohesion, …); each reads as an attribute, ``features.rolling``."""
     energy: bool
     local_damping: bool
     body_forces: bool = False
@@ -32,6 +32,13 @@ class Features:
     burgers: bool = False
     # the wall kinds in the scene (registry names); each compiles its own branch
     wall_kinds: tuple = ()
+    contact: frozenset = frozenset()
+
+    def __getattr__(self, name):
+        # only reached for names that are not fields: a contact law's flag
+        if name in _CONTACT_FLAGS:
+            return name in self.contact
+        raise AttributeError(name)
 
     @property
     def walls(self) -> bool:
