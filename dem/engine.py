@@ -11,7 +11,7 @@ import time
 import numpy as np
 import taichi as ti
 
-from . import pairtable
+from . import pairtable, readout
 from . import state as state_mod
 from .bonds import BondKernels
 from .broadphase import BroadphaseKernels
@@ -247,62 +247,37 @@ class Engine(BroadphaseKernels, ForceKernels, IntegratorKernels, ClumpKernels, P
         """Start the per-ball peaks of ``peaks`` afresh (the health check has read them)."""
         self.peak.fill(0.0)
 
+    def tables(self) -> dict:
+        """Copies of the arrays the contact list is made of, in storage order (balls in cell
+        order: ``ball_id`` maps a slot to its scene ball, ``slot_of`` back): positions (m),
+        radii (m), the half neighbour list with its forces on ball i (N), the ball–wall
+        entries (force on the ball, N; centre → contact, m) and the bonds (``bond_arrays``)
+        with the pairs they replace. ``dem.readout.contacts`` makes the contacts of them."""
+        n = self.n_balls
+        npairs = int(self.n_pairs[None])
+        t = {"pos": self.pos.to_numpy()[:n], "radius": self.radius.to_numpy()[:n],
+             "ball_id": self.ball_id.to_numpy()[:n], "slot_of": self.slot_of.to_numpy()[:n].astype(np.intp),
+             "row_start": self.row_start.to_numpy()[: n + 1], "nbr": self.nbr.to_numpy()[:npairs],
+             "pair_force": pairtable.to_numpy(self.pair_force, npairs),
+             "n_wall_entries": int(self.n_wall_entries[None])}
+        nw = t["n_wall_entries"]
+        if nw:
+            t.update(wrow_start=self.wrow_start.to_numpy()[: n + 1], went_force=self.went_force.to_numpy()[:nw],
+                     went_branch=self.went_branch.to_numpy()[:nw], went_wall=self.went_wall.to_numpy()[:nw])
+        if self.features.bonds:
+            t["bonds"] = self.bond_arrays()
+            if self.features.bond_links:
+                t["pair_link"] = self.pair_link.to_numpy()[:npairs]
+                t["bond_status"] = self.bond_status.to_numpy()
+        return t
+
     def contacts(self) -> dict[str, np.ndarray]:
-        """Active contacts as numpy arrays.
+        """Active contacts as numpy arrays (``dem.readout.contacts``).
 
         i, j: ball indices (j = -1 - wall index for ball–wall contacts); force: on ball i (N);
         point: contact point (m); normal: unit vector from i towards j.
         """
-        ids = self.ball_id.to_numpy()[: self.n_balls]
-        pos = self.pos.to_numpy()[: self.n_balls]
-        rad = self.radius.to_numpy()[: self.n_balls]
-        npairs = int(self.n_pairs[None])
-        rows = self.row_start.to_numpy()[: self.n_balls + 1]
-        j = self.nbr.to_numpy()[:npairs]
-        i = np.repeat(np.arange(self.n_balls), np.diff(rows))
-        d = pos[j] - pos[i]
-        dist = np.linalg.norm(d, axis=1)
-        delta = rad[i] + rad[j] - dist
-        on = (delta > 0) & (dist > 0)
-        i, j, d, dist, delta = i[on], j[on], d[on], dist[on], delta[on]
-        n = d / dist[:, None]
-        point = pos[i] + (rad[i] - 0.5 * delta)[:, None] * n
-        force = pairtable.to_numpy(self.pair_force, npairs)[on]
-        nw = int(self.n_wall_entries[None])
-        out = {"i": ids[i], "j": ids[j], "force": force, "point": point, "normal": n}
-        if nw:
-            wrows = self.wrow_start.to_numpy()[: self.n_balls + 1]
-            wi = np.repeat(np.arange(self.n_balls), np.diff(wrows))
-            wf = self.went_force.to_numpy()[:nw]
-            wb = self.went_branch.to_numpy()[:nw]
-            wg = self.went_wall.to_numpy()[:nw]
-            act = np.any(wf != 0.0, axis=1)
-            bl = np.linalg.norm(wb[act], axis=1)
-            out = {"i": np.concatenate([ids[i], ids[wi[act]]]), "j": np.concatenate([ids[j], -1 - wg[act]]),
-                   "force": np.concatenate([force, wf[act]]),
-                   "point": np.concatenate([point, pos[wi[act]] + wb[act]]),
-                   "normal": np.concatenate([n, wb[act] / np.maximum(bl, 1e-300)[:, None]])}
-        if self.features.bonds:
-            out = self._with_bonds(out, on)
-        return out
-
-    def _with_bonds(self, out: dict, on: np.ndarray) -> dict:
-        """Contacts plus the intact bonds (their force on ball i at the bond centre); pairs
-        replaced by an intact contact bond or Burgers link are listed once, as the bond."""
-        if self.features.bond_links:
-            link = self.pair_link.to_numpy()[: int(self.n_pairs[None])][on]
-            status = self.bond_status.to_numpy()
-            keep = np.ones(len(out["i"]), bool)   # ball–ball entries first, then walls
-            keep[: len(link)] = ~((link >= 0) & (status[np.maximum(link, 0)] == 0))
-            out = {k: v[keep] for k, v in out.items()}
-        bd = self.bond_arrays()
-        sel = bd["state"] == 0
-        pi, pj = bd["i"][sel], bd["j"][sel]
-        pos = self.ball_arrays()["position"]
-        d = pos[pj] - pos[pi]
-        nrm = d / np.maximum(np.linalg.norm(d, axis=1), 1e-300)[:, None]
-        add = {"i": pi, "j": pj, "force": bd["force"][sel], "point": bd["position"][sel], "normal": nrm}
-        return {k: np.concatenate([out[k], add[k].astype(out[k].dtype)]) for k in out}
+        return readout.contacts(self.tables())
 
     def ball_arrays(self) -> dict[str, np.ndarray]:
         """Positions (m), velocities (m/s), angular velocities (rad/s), radii (m), masses (kg)."""

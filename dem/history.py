@@ -13,6 +13,10 @@ Names:
   measure:<region>:porosity|coordination_number|stress      (-, -, Pa; stress as xx yy zz xy yz xz)
   simulation:dt                                             (s)
 Vector recorders give one column per component: ``ball:0:velocity:x``.
+A ball's or clump's recorder follows its body when balls or clumps are removed or added
+(``Simulation.remove_balls`` renumbers; its column keeps its name) and reads NaN once the
+body is removed. Recorders read through ``Simulation.snapshot`` and the simulation's
+readings.
 """
 from __future__ import annotations
 
@@ -43,6 +47,21 @@ class Recorder:
     name: str
     columns: list[str]
     read: Callable[["object"], list[float]]
+    # a ball's or clump's recorder: ("ball" | "clump", [its current index, −1 once removed])
+    follows: tuple | None = None
+
+
+def _following(kind: str, index: int, what: str, columns: list[str], name: str) -> Recorder:
+    """Recorder of ball or clump ``index`` that keeps to it when the scene is renumbered
+    (``History.renumber``) and reads NaN once it is removed."""
+    target = [index]
+    vector = {"ball": "ball_vector", "clump": "clump_vector"}[kind]
+
+    def read(s):
+        if target[0] < 0:
+            return [math.nan] * len(columns)
+        return list(getattr(s, vector)(target[0], what))
+    return Recorder(name, columns, read, (kind, target))
 
 
 def _allowed(kind):
@@ -61,8 +80,7 @@ def parse(name: str, sim, key: str = "history.record") -> Recorder:
     if kind == "ball" and len(parts) == 3 and parts[2] in _BALL:
         if not parts[1].isdigit() or int(parts[1]) >= sim.model.n_balls:
             raise ConfigError(key, name, f"ball index must be 0 … {sim.model.n_balls - 1}")
-        i, what = int(parts[1]), parts[2]
-        return Recorder(name, [f"{name}:{c}" for c in XYZ], lambda s: list(s.ball_vector(i, what)))
+        return _following("ball", int(parts[1]), parts[2], [f"{name}:{c}" for c in XYZ], name)
     if kind == "wall" and len(parts) == 3 and parts[2] == "servo_error":
         try:
             h = sim.walls[parts[1]]
@@ -80,9 +98,8 @@ def parse(name: str, sim, key: str = "history.record") -> Recorder:
         if not parts[1].isdigit() or int(parts[1]) >= sim.model.n_clumps:
             raise ConfigError(key, name, f"clump index must be 0 … {sim.model.n_clumps - 1}" if sim.model.n_clumps
                               else "the scene has no clumps")
-        k, what = int(parts[1]), parts[2]
-        comps = ("w", "x", "y", "z") if what == "orientation" else XYZ
-        return Recorder(name, [f"{name}:{c}" for c in comps], lambda s: list(s.clump_vector(k, what)))
+        comps = ("w", "x", "y", "z") if parts[2] == "orientation" else XYZ
+        return _following("clump", int(parts[1]), parts[2], [f"{name}:{c}" for c in comps], name)
     if kind == "energy" and len(parts) == 2 and parts[1] in ENERGIES:
         what = parts[1]
         return Recorder(name, [name], lambda s: [s.energies()[what]])
@@ -122,6 +139,16 @@ class History:
         for r in self.recorders:
             row.extend(float(v) for v in r.read(sim))
         self.rows.append(row)
+
+    def renumber(self, new_ball: np.ndarray, new_clump: np.ndarray) -> None:
+        """Balls and clumps were renumbered (old index → new, −1 removed): the recorders
+        follow theirs."""
+        for r in self.recorders:
+            if r.follows is not None:
+                kind, target = r.follows
+                table = new_ball if kind == "ball" else new_clump
+                if target[0] >= 0:
+                    target[0] = int(table[target[0]]) if target[0] < len(table) else -1
 
     def array(self) -> np.ndarray:
         return np.array(self.rows, float).reshape(-1, len(self.columns))

@@ -12,7 +12,7 @@ from typing import Callable
 
 import numpy as np
 
-from . import atomic, runtime
+from . import atomic, particles, readout, runtime
 from .engine import Engine, grown
 from .errors import CapacityError, ConfigError, NumericalError
 from .history import History, parse
@@ -26,6 +26,8 @@ CHECKPOINT_VERSION = 1
 # arrays looked for before the engine reads the rest (a file without them is not a checkpoint)
 CHECKPOINT_KEYS = ("meta_version", "meta_step", "meta_time", "meta_dt", "meta_energy0", "meta_fingerprint",
                    "meta_history", "meta_history_columns", "n_pairs", "n_wall_entries", "tri_cand")
+# what ``Simulation.snapshot`` can read
+READS = ("balls", "contacts", "clumps", "walls", "bonds")
 
 
 class Simulation:
@@ -50,6 +52,7 @@ class Simulation:
         self.skin = float(s.skin) if s.skin is not None else 0.2 * float(np.mean(model.radius) if model.n_balls else 1.0)
         self.gravity = np.asarray(s.gravity, float)
         self.engine = self._new_engine(None)
+        self._reads: dict = {}   # readings of the current step (``_read``)
         self.step_count = 0
         self.time = 0.0
         self.rebuild()
@@ -71,7 +74,6 @@ class Simulation:
         self._checked = 0
         self._check_peaks()
         self._energy0 = None
-        self._reads: dict = {}
         self._inside = None
         # walls: handles by name or index; controllers: objects with ``every`` (steps) and
         # ``update(sim)``, called between steps (a servo from the scene starts here)
@@ -223,16 +225,15 @@ class Simulation:
     def check_health(self) -> None:
         """Raise ``NumericalError`` on non-finite state, runaway overlap or runaway energy."""
         e = self.engine
-        n = self.model.n_balls
-        state = np.concatenate([e.pos.to_numpy()[:n], e.vel.to_numpy()[:n], e.omega.to_numpy()[:n]], axis=1)
+        b = self.snapshot(("balls",))["balls"]
+        state = np.concatenate([b["position"], b["velocity"], b["angular_velocity"]], axis=1)
         finite = np.isfinite(state).all(axis=1)
         if not finite.all():
-            bad = int(e.ball_id.to_numpy()[int(np.flatnonzero(~finite)[0])])
-            b = self.engine.ball_arrays()
+            bad = int(np.flatnonzero(~finite)[0])
             self._fail(f"ball {bad} has a non-finite state (position {b['position'][bad].tolist()}, "
                        f"velocity {b['velocity'][bad].tolist()})", worst_contact=True)
         if self.model.n_clumps:
-            c = e.clump_arrays()
+            c = self.snapshot(("clumps",))["clumps"]
             ok = np.isfinite(np.concatenate([c["position"], c["velocity"], c["angular_momentum"]], axis=1)).all(axis=1)
             if not ok.all():
                 k = int(np.flatnonzero(~ok)[0])
@@ -278,7 +279,7 @@ class Simulation:
                            f"{when} ({limit})")
             i = int(np.argmax(pk["step_travel"]))
             if pk["step_travel"][i] > lim:
-                speed = float(np.linalg.norm(self.engine.ball_arrays()["velocity"][i]))
+                speed = float(np.linalg.norm(self.snapshot(("balls",))["balls"]["velocity"][i]))
                 self._fail(f"ball {i} moved {pk['step_travel'][i]:.2f} of its radius in one step {when}, now at "
                            f"{speed:.4g} m/s ({limit}; a contact met at that speed overlaps beyond it)")
         self.engine.reset_peaks()
@@ -287,9 +288,9 @@ class Simulation:
     def _fail(self, what: str, worst_contact: bool = False) -> None:
         msg = f"step {self.step_count} (t = {self.time:.6g} s, dt = {self.dt:.4g} s): {what}"
         if worst_contact:
-            c = self.engine.contacts()
+            got = self.snapshot(("balls", "contacts"))
+            c, b = got["contacts"], got["balls"]
             if len(c["i"]):
-                b = self.engine.ball_arrays()
                 r = b["radius"]
                 with np.errstate(invalid="ignore"):
                     pen = np.linalg.norm(c["point"] - b["position"][c["i"]], axis=1)
@@ -302,6 +303,42 @@ class Simulation:
         raise NumericalError(msg)
 
     # ---- readings ----------------------------------------------------------------------
+    # ---- the one read API ---------------------------------------------------------------
+    def snapshot(self, what=READS, lazy: bool = False) -> dict:
+        """The state now as numpy arrays, in scene order, SI units; ``what``: any of
+        ``READS``. Also ``step`` and ``time`` (s).
+
+        balls: position (m), velocity (m/s), angular_velocity (rad/s), radius (m), mass (kg),
+          force (N; what the last kick used), each (N, …) by scene ball;
+        contacts: i, j (scene balls; j = −1 − wall index for a wall contact), force on i
+          (N), point (m), normal (unit, i → j); intact bonds are listed as contacts too;
+        clumps: template, position (m), orientation (w, x, y, z), velocity (m/s),
+          angular_velocity (rad/s), angular_momentum (kg·m²/s), material, scale, and
+          ball_clump (N,) (−1: a free ball);
+        walls: position (m, the reference point), velocity (m/s), force on the wall (N),
+          moment (N·m), each (W, 3) by wall index;
+        bonds: i, j, state (0 intact, 1 broken in tension, 2 in shear), kind, position (m),
+          force (N) and moment (N·m) on ball i.
+        ``lazy``: contacts as a ``dem.readout.LazyContacts``, which copies the engine's
+        tables now and does the arithmetic on first access (the viewer's thread).
+        Readings are shared until the next step: do not write into the arrays."""
+        unknown = [w for w in what if w not in READS]
+        if unknown:
+            raise ConfigError("snapshot.what", unknown[0], f"allowed: {', '.join(READS)}")
+        self._check_alive()
+        e = self.engine
+        out: dict = {"step": self.step_count, "time": self.time}
+        for w in what:
+            if w == "contacts" and lazy:
+                out[w] = readout.LazyContacts(e.tables())
+            elif w == "walls":
+                out[w] = {k: np.array([self.wall_vector(g, k) for g in range(self.model.walls.count)],
+                                      float).reshape(-1, 3) for k in ("position", "velocity", "force", "moment")}
+            else:
+                out[w] = self._read("read:" + w, {"balls": e.ball_arrays, "contacts": e.contacts, "clumps": e.clump_arrays,
+                                        "bonds": e.bond_arrays}[w])
+        return out
+
     def ball_vector(self, i: int, what: str) -> np.ndarray:
         """Position (m), velocity (m/s), angular velocity (rad/s), force (N) or contact force
         (N) of scene ball ``i``. ``force`` is what its last kick used: contacts and bonds,
@@ -309,21 +346,16 @@ class Simulation:
         contacts and bonds only, its clump carries the rest); ``contact_force`` is the sum
         of its contacts' and bonds' forces alone, summed from them when read."""
         if what == "contact_force":
-            c = self._read("contacts", self.engine.contacts)
+            c = self.snapshot(("contacts",))["contacts"]
             f = c["force"]
             on_j = c["j"] == i   # pairs list the force on ball i; its partner j takes −F
             return f[c["i"] == i].sum(axis=0) - f[on_j].sum(axis=0) if len(f) else np.zeros(3)
-        f = {"position": self.engine.pos, "velocity": self.engine.vel, "angular_velocity": self.engine.omega,
-             "force": self.engine.force}[what]
-        return np.array(f[self.engine.slot(i)], float)
+        return np.array(self.snapshot(("balls",))["balls"][what][i], float)
 
     def clump_vector(self, k: int, what: str) -> np.ndarray:
         """Centroid position (m), velocity (m/s), angular velocity (rad/s) or orientation
         (w, x, y, z) of clump ``k``."""
-        e = self.engine
-        f = {"position": e.clump_pos, "velocity": e.clump_vel, "angular_velocity": e.clump_omega,
-             "orientation": e.clump_quat}[what]
-        return np.array(f[k], float)
+        return np.array(self.snapshot(("clumps",))["clumps"][what][k], float)
 
     def wall_vector(self, g: int, what: str) -> np.ndarray:
         e, w = self.engine, self.model.walls
@@ -359,6 +391,7 @@ class Simulation:
         # the force of the current step already holds the old body force: swap it in, so
         # the next half kick sees the new one (velocity Verlet uses the force at time t)
         self.engine.force[k] = (np.array(self.engine.force[k], float) + new - old).tolist()
+        self._reads.clear()
 
     def set_wall_velocity(self, wall, velocity) -> None:
         """Prescribe the translational velocity (m/s) of wall ``wall`` (name or index)."""
@@ -424,8 +457,8 @@ class Simulation:
         when its template has one); the coordination number and the stress treat each
         clump as one particle."""
         reg = self.regions[region] if isinstance(region, str) else region
-        b = self.engine.ball_arrays()
-        c = self.engine.contacts()
+        got = self.snapshot(("balls", "contacts", "clumps"))
+        b, c = got["balls"], got["contacts"]
         body_pos, c = b["position"], dict(c)
         if self.model.n_clumps:
             # particles are free balls and whole clumps: a contact joins two particles, a
@@ -434,7 +467,7 @@ class Simulation:
             n = self.model.n_balls
             owner = self.model.clumps.ball_clump
             body = np.where(owner >= 0, n + owner, np.arange(n))
-            ca = self.engine.clump_arrays()
+            ca = got["clumps"]
             body_pos = np.concatenate([b["position"], ca["position"]])
             c["i"] = body[c["i"]]
             c["j"] = np.where(c["j"] >= 0, body[np.maximum(c["j"], 0)], c["j"])
@@ -465,6 +498,175 @@ class Simulation:
             solids.append((x, cs.templates[cs.template[k]].shape_radius * s,
                            lambda p, R=R, x=x, s=s, inside=inside: inside(((p - x) @ R) / s)))
         return porosity(reg, b["position"][keep], b["radius"][keep], samples, solids=solids)
+
+    # ---- adding and removing balls and clumps --------------------------------------------
+    # Scene indices: an addition keeps every index except the clump members' (free balls
+    # come first in a scene, then members: new free balls follow the free balls, moving the
+    # members up by their count; new clumps and their members come last); a removal
+    # renumbers (what follows a removed ball or clump moves down, in order). Recorders follow
+    # the ball or clump they were made for (their column names stay) and record NaN once it
+    # is gone. Each change builds the engine anew for the new counts (a recompile, or a hit
+    # in Taichi's offline cache when a scene of those sizes was compiled before).
+    def add_balls(self, radius, position, velocity=None, material: str | None = None) -> np.ndarray:
+        """Add spheres between runs: radius (m; one or (K,)), position (K,3) m, velocity
+        (K,3) m/s, of a material of the scene (by name; may be left out in a one-material
+        scene). A new ball overlapping a ball or wall by more than
+        ``simulation.max_overlap_ratio`` of its radius is refused (ConfigError, nothing
+        changes). Every other contact keeps its history. Returns the new scene indices."""
+        b = self._builder()
+        b.add_balls(radius, np.asarray(position, float).reshape(-1, 3), velocity, material)
+        return self._add(b.finalize(energy=False), "add_balls.position")[0]
+
+    def add_clumps(self, template, positions, orientation="random", velocity=None, material: str | None = None,
+                   scale=1.0, seed: int = 0) -> np.ndarray:
+        """Add rigid clumps between runs, as ``SceneBuilder.add_clumps``: template, centroid
+        positions (M,3) m, orientation (one quaternion w, x, y, z, or "random" from
+        ``seed``), velocity (M,3) m/s, material, scale (factor on the template's lengths).
+        Refused like ``add_balls`` when a member would overlap too deeply. Returns the new
+        clump indices (their members: ``snapshot(("clumps",))["clumps"]["ball_clump"]``)."""
+        b = self._builder()
+        b.add_clumps(template, positions, orientation, velocity, material, scale, seed)
+        return self._add(b.finalize(energy=False), "add_clumps.positions")[1]
+
+    def remove_balls(self, balls) -> None:
+        """Remove free balls (scene indices) with their contacts, wall contacts and bonds;
+        the balls after them are renumbered. A clump member goes with its clump only
+        (``remove_clumps``)."""
+        ids = particles.ids(balls, self.model.n_balls, "balls")
+        owner = self.model.clumps.ball_clump
+        if len(ids) and len(owner) and (owner[ids] >= 0).any():
+            i = int(ids[owner[ids] >= 0][0])
+            raise ConfigError("remove_balls", i, f"ball {i} is a member of clump {int(owner[i])}; "
+                              "remove the clump (remove_clumps)")
+        self._remove(ids, np.zeros(0, np.int64))
+
+    def remove_clumps(self, clumps) -> None:
+        """Remove clumps (indices) with their member balls and the members' contacts and
+        bonds; the clumps and balls after them are renumbered."""
+        self._remove(np.zeros(0, np.int64), particles.ids(clumps, self.model.n_clumps, "clumps"))
+
+    def _builder(self):
+        from .builder import SceneBuilder
+        b = SceneBuilder()
+        for m in self.model.materials.materials:
+            b.add_material(m)
+        return b
+
+    def _remove(self, balls: np.ndarray, clumps: np.ndarray) -> None:
+        if not len(balls) and not len(clumps):
+            return
+        self._check_alive()
+        self.engine.resolve_peak_partners()
+        snap = self.engine.snapshot()
+        model, edited, new_ball, new_clump = particles.remove(self.model, snap, balls, clumps)
+        # the balls that were touching or bonded to a removed one: their force loses its part
+        touched = new_ball[particles.partners(self.model, snap, new_ball < 0)]
+        self._switch(model, edited, np.zeros(0, np.int64), touched[touched >= 0], "remove")
+        self.history.renumber(new_ball, new_clump)
+
+    def _add(self, extra: Model, where: str) -> tuple[np.ndarray, np.ndarray]:
+        self._check_alive()
+        lim = float(self.settings.max_overlap_ratio)
+        b = self.snapshot(("balls",))["balls"]
+        own = extra.clumps.ball_clump if len(extra.clumps.ball_clump) == extra.n_balls else None
+        particles.overlaps(extra.position, extra.radius, b["position"], b["radius"], lim, where, own)
+        self.engine.resolve_peak_partners()
+        n_clumps = self.model.n_clumps
+        model, snap, new_ball = particles.add(self.model, self.engine.snapshot(), extra)
+        fresh = np.setdiff1d(np.arange(model.n_balls), new_ball)
+        self._switch(model, snap, fresh, np.zeros(0, np.int64), where)
+        self.history.renumber(new_ball, np.arange(n_clumps))
+        return fresh[model.clumps.ball_clump[fresh] < 0] if model.n_clumps else fresh, \
+            np.arange(n_clumps, model.n_clumps)
+
+    def _switch(self, model: Model, snap: dict, fresh: np.ndarray, touched: np.ndarray, where: str) -> None:
+        """Go on with ``model``: a new engine holding ``snap``, its lists rebuilt (history
+        carried), the forces of the ``fresh`` balls and of the ``touched`` ones (balls that
+        lost a contact or bond) evaluated anew; the energy books shifted by
+        what came or went, so the balance still reads zero; dt checked against the new
+        critical step. On a refusal the old engine and model stay."""
+        from .engine import default_capacities, grid_levels
+        old = (self.model, self.engine, self.critical_dt, self.dt)
+        before = self._energy_sum()
+        caps = self.engine.caps
+        room = default_capacities(model, self.skin, self.settings.grid_levels) if model.n_balls else caps
+        caps = dataclasses.replace(caps, pairs=max(caps.pairs, room.pairs),
+                                   wall_entries=max(caps.wall_entries, room.wall_entries),
+                                   cells=max(caps.cells, sum(g["cells"] for g in grid_levels(model, self.skin,
+                                                                                            self.settings.grid_levels))))
+        try:
+            self.model = model
+            self.engine = self._new_engine(caps)
+            self.engine.restore(snap)
+            self._reads.clear()
+            self.rebuild()
+            if len(fresh) or len(touched):
+                self._prime(fresh, touched, where)
+            crit = min(critical_step(model, self.gravity), self.engine.contact_critical_step())
+            if not self.auto_dt and self.dt > crit:
+                raise ConfigError("simulation.dt", self.dt, f"exceeds the critical time step {crit:.4g} s of the "
+                                  "scene after the change; use a smaller step or \"auto\"")
+        except ConfigError:
+            self.model, self.engine, self.critical_dt, self.dt = old
+            self._reads.clear()
+            raise
+        self.critical_dt = crit
+        if self.auto_dt and math.isfinite(crit) and self.settings.safety * crit < self.dt:
+            self.dt = self.settings.safety * crit
+        self._inside = None
+        self._reads.clear()
+        if self._energy0 is not None:
+            self._energy0 += self._energy_sum() - before
+
+    def _prime(self, fresh: np.ndarray, others: np.ndarray, where: str) -> None:
+        """Forces on the new balls ``fresh``, on ``others`` and on the balls and clumps the
+        new ones touch, at the current state, as a run's first step has them; the new
+        balls' contacts as that pass found them; every other record stays as it was."""
+        e = self.engine
+        s1 = e.snapshot()
+        e.prime_forces()
+        s2 = e.snapshot()
+        n = self.model.n_balls
+        slot_of = np.asarray(s1["slot_of"])[:n]
+        new = np.zeros(n, bool)
+        new[slot_of[fresh]] = True
+        k = int(s1["n_pairs"])
+        rows = np.repeat(np.arange(n), np.diff(np.asarray(s1["row_start"])[: n + 1]))[:k]
+        nbr = np.asarray(s1["nbr"])[:k]
+        with_new = new[rows] | new[nbr]
+        touched = new.copy()
+        touched[slot_of[others]] = True
+        hit = with_new & np.any(np.asarray(s2["pair_force"])[:k] != 0, axis=1)
+        touched[rows[hit]] = touched[nbr[hit]] = True
+        for name in ("pair_xi", "pair_force") + (("pair_mr",) if self.model.features.rolling else ()):
+            s1[name][with_new] = s2[name][with_new]
+        kw = int(s1["n_wall_entries"])
+        if kw:
+            wrows = np.repeat(np.arange(n), np.diff(np.asarray(s1["wrow_start"])[: n + 1]))[:kw]
+            mine = new[wrows]
+            for name in ("went_xi", "went_force", "went_branch") + (("went_mr",) if self.model.features.rolling else ()):
+                s1[name][:kw][mine] = s2[name][:kw][mine]
+        for name in ("force", "torque", "peak"):
+            s1[name][:n][touched] = s2[name][:n][touched]
+        if self.model.n_clumps:
+            owner = np.asarray(s1["ball_clump"])[:n][touched]
+            hit_clumps = np.unique(owner[owner >= 0])
+            for name in ("clump_force", "clump_torque"):
+                s1[name][hit_clumps] = s2[name][hit_clumps]
+        e.restore(s1)
+        # the first pass noted the new contacts' overlaps: refuse an insertion that starts
+        # as a blow-up (as a scene that starts overlapped is refused)
+        e.resolve_peak_partners()
+        pk = e.peaks()
+        ratio = pk["overlap_ratio"][fresh]
+        lim = float(self.settings.max_overlap_ratio)
+        if len(ratio) and ratio.max() > lim:
+            a = int(np.argmax(ratio))
+            j = int(pk["partner"][fresh[a]])
+            other = f"ball {j}" if j >= 0 else f"wall {self.model.walls.names[-1 - j]}"
+            raise ConfigError(where, self.model.position[fresh[a]].tolist(),
+                              f"new ball {a} would overlap {other} by {ratio[a]:.2f} of its radius "
+                              f"(limit: simulation.max_overlap_ratio = {lim:g})")
 
     # ---- checkpoints -------------------------------------------------------------------
     def fingerprint(self) -> str:
