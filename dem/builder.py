@@ -345,17 +345,11 @@ class SceneBuilder:
 
         ball_mats = set(int(m) for m in np.unique(bmat))
         wall_mats = {w["mat"] for w in self._walls}
-        needed = {(a, b) for a in ball_mats for b in ball_mats | wall_mats}
+        needed = needed_pairs(ball_mats, wall_mats)
         table = build_table(self.materials, self.pair_overrides, needed)
-        used = [table.laws[a][b] for a, b in needed]
-        feats = Features(
-            linear=any(l.model == MODEL_LINEAR for l in used),
-            hertz=any(l.model == MODEL_HERTZ for l in used),
-            rolling=any(l.rolling_friction > 0 for l in used),
-            friction=any(l.friction > 0 for l in used),
-            viscous=any(l.eta > 0 or l.eta_t > 0 for l in used),
-            planes=counts["plane"], cylinders=counts["cylinder"], meshes=counts["mesh"],
-            energy=bool(energy), local_damping=local_damping > 0)
+        feats = Features(**law_features(table, needed),
+                         planes=counts["plane"], cylinders=counts["cylinder"], meshes=counts["mesh"],
+                         energy=bool(energy), local_damping=local_damping > 0)
         body = np.zeros((n, 3))
         for i, f in self._forces.items():
             body[i] = f
@@ -404,6 +398,19 @@ class SceneBuilder:
         cs.ball_clump = np.concatenate([-np.ones(n_free, np.int32), np.array(owner, np.int32)])
         cs.member_offset = np.concatenate([np.zeros((n_free, 3)), np.array(offset)])
         return cs, members
+
+
+def needed_pairs(ball_mats: set, wall_mats: set) -> set:
+    """Material pairs (indices) that can meet: ball–ball and ball–wall."""
+    return {(a, b) for a in ball_mats for b in ball_mats | wall_mats}
+
+
+def law_features(table, needed: set) -> dict:
+    """The contact-law features (``Features`` keys) of the pairs ``needed``."""
+    used = [table.laws[a][b] for a, b in needed]
+    return {"linear": any(l.model == MODEL_LINEAR for l in used), "hertz": any(l.model == MODEL_HERTZ for l in used),
+            "rolling": any(l.rolling_friction > 0 for l in used), "friction": any(l.friction > 0 for l in used),
+            "viscous": any(l.eta > 0 or l.eta_t > 0 for l in used)}
 
 
 def load_triangles(mesh, key: str) -> np.ndarray:

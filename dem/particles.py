@@ -250,7 +250,14 @@ def add(model: Model, snap: dict, extra: Model) -> tuple[Model, dict, np.ndarray
         scale=np.concatenate([cs.scale, ecs.scale]),
         ball_clump=scene(old_owner, np.where(emember, ecs.ball_clump + cs.count, -1)).astype(np.int32),
         member_offset=scene(old_offset, ecs.member_offset if len(ecs.member_offset) == k else np.zeros((k, 3))))
-    feats = dataclasses.replace(model.features, clumps=new_cs.count > 0 or model.features.clumps)
+    # a new material brings its laws: the kernels are compiled with them too (never fewer)
+    from .builder import law_features, needed_pairs
+    wl = model.walls
+    walls = {int(m) for m in np.concatenate([wl.plane_material, wl.cyl_material, wl.mesh_material])}
+    laws = law_features(model.materials, needed_pairs({int(m) for m in np.concatenate([model.material,
+                                                                                          extra.material])}, walls))
+    feats = dataclasses.replace(model.features, clumps=new_cs.count > 0 or model.features.clumps,
+                                **{k: v or getattr(model.features, k) for k, v in laws.items()})
     body = None if model.body_force is None else scene(model.body_force, np.zeros((k, 3)))
     new = dataclasses.replace(
         model, radius=scene(model.radius, extra.radius), mass=scene(model.mass, extra.mass),
