@@ -323,13 +323,10 @@ class SceneBuilder:
 
         ball_mats = set(int(m) for m in np.unique(bmat))
         wall_mats = {w["mat"] for w in self._walls}
-        needed = {(a, b) for a in ball_mats for b in ball_mats | wall_mats}
+        needed = needed_pairs(ball_mats, wall_mats)
         table = build_table(self.materials, self.pair_overrides, needed)
-        used = [table.laws[a][b] for a, b in needed]
-        flags = feature_flags(used)
-        feats = Features(
-            contact=frozenset(f for f, on in flags.items() if on),
-            energy=bool(energy), local_damping=local_damping > 0, wall_kinds=tuple(walls.kinds_present()))
+        feats = Features(contact=law_features(table, needed), energy=bool(energy), local_damping=local_damping > 0,
+                         wall_kinds=tuple(walls.kinds_present()))
         body = np.zeros((n, 3))
         for i, f in self._forces.items():
             body[i] = f
@@ -379,6 +376,17 @@ class SceneBuilder:
         cs.ball_clump = np.concatenate([-np.ones(n_free, np.int32), np.array(owner, np.int32)])
         cs.member_offset = np.concatenate([np.zeros((n_free, 3)), np.array(offset)])
         return cs, members
+
+
+def needed_pairs(ball_mats: set, wall_mats: set) -> set:
+    """Material pairs (indices) that can meet: ball–ball and ball–wall."""
+    return {(a, b) for a in ball_mats for b in ball_mats | wall_mats}
+
+
+def law_features(table, needed: set) -> frozenset:
+    """The contact laws' feature flags (``Features.contact``) the pairs ``needed`` switch on."""
+    flags = feature_flags([table.laws[a][b] for a, b in needed])
+    return frozenset(f for f, on in flags.items() if on)
 
 
 def load_triangles(mesh, key: str) -> np.ndarray:

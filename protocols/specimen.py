@@ -385,8 +385,8 @@ class Specimen(Protocol):
         """Mean unbalanced force (contacts and gravity) on a stone over the mean contact
         force (-); inf with no contact. A clump is one stone: its members' forces summed."""
         def read():
-            b = sim.engine.ball_arrays()
-            c = sim.engine.contacts()
+            b = sim.snapshot(what=("balls",))["balls"]
+            c = sim.snapshot(what=("contacts",))["contacts"]
             if len(c["i"]) == 0:
                 return math.inf
             n = len(b["radius"])
@@ -404,8 +404,8 @@ class Specimen(Protocol):
     def stone_centres(self, sim) -> np.ndarray:
         """Centres (m) of the stones: balls, or clumps' centroids."""
         if sim.model.n_clumps:
-            return sim.engine.clump_arrays()["position"]
-        return sim.engine.ball_arrays()["position"]
+            return sim.snapshot(what=("clumps",))["clumps"]["position"]
+        return sim.snapshot(what=("balls",))["balls"]["position"]
 
     def specific_kinetic_energy(self, sim) -> float:
         """Kinetic energy of the stones per kilogram (J/kg)."""
@@ -432,7 +432,7 @@ class Specimen(Protocol):
         elif self.phase == "approach":
             # nothing touches the platen above the bed: it travels there at a quarter skin a
             # step (a rebuild follows each skin of travel), far faster than a servo may
-            b = sim.engine.ball_arrays()
+            b = sim.snapshot(what=("balls",))["balls"]
             stop = max(target, float(np.max(b["position"][:, 2] + b["radius"])) + sim.skin)
             gap = self.height(sim) - stop
             if gap > 0:
@@ -510,9 +510,9 @@ class Specimen(Protocol):
     def specimen_data(self, sim) -> dict:
         """Arrays and header of the finished specimen (see ``write_specimen``)."""
         if not sim.model.n_clumps:
-            b = sim.engine.ball_arrays()
+            b = sim.snapshot(what=("balls",))["balls"]
             return {"header": self.header(sim), "position": b["position"], "radius": b["radius"]}
-        cl, ca = self.plan["clumps"], sim.engine.clump_arrays()
+        cl, ca = self.plan["clumps"], sim.snapshot(what=("clumps",))["clumps"]
         out = {"header": self.header(sim), "position": ca["position"], "radius": 0.5 * self.plan["diameters"],
                # the plan's template of each stone (the builder numbers templates by first use)
                "orientation": ca["orientation"], "scale": ca["scale"], "template": cl["which"]}
@@ -554,7 +554,7 @@ class Specimen(Protocol):
         p = self.plan
         vol = self.volumetrics(sim)
         c = sim.contact_figures()
-        b = sim.engine.ball_arrays()
+        b = sim.snapshot(what=("balls",))["balls"]
         return {**figures(p["gradation"], vol, len(p["diameters"]), self.max_overlap_ratio(sim)),
                 "target_coarse_volume_fraction": p["target_coarse_fraction"],
                 "dem_porosity": vol["dem_porosity"], "coordination_number": vol["coordination_number"],
@@ -567,10 +567,10 @@ class Specimen(Protocol):
     def max_overlap_ratio(self, sim) -> float:
         """Largest overlap of two stones over the smaller radius, or of a stone with a wall
         over its radius (-)."""
-        b = sim.engine.ball_arrays()
+        b = sim.snapshot(what=("balls",))["balls"]
         x, r = b["position"], b["radius"]
         worst = float(np.max(self.plan["mould"].penetration(x, r, self.height(sim)) / r))
-        c = sim.engine.contacts()
+        c = sim.snapshot(what=("contacts",))["contacts"]
         pair = c["j"] >= 0
         if pair.any():
             i, j = c["i"][pair], c["j"][pair]

@@ -90,7 +90,7 @@ class Packing:
         test = TriaxialTest({**config, "confining_pressure": float(pressure)}, packing=loose)
         test.consolidate()
         sim = test.sim
-        pos = sim.engine.ball_arrays()["position"]
+        pos = sim.snapshot(what=("balls",))["balls"]["position"]
         z0 = float(test.bottom.position[2])
         pos = pos - np.array([0.0, 0.0, z0])
         return dataclasses.replace(self, position=pos, mould_radius=test.side.radius, height=test._height())
