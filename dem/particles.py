@@ -110,8 +110,8 @@ def remove(model: Model, snap: dict, balls: np.ndarray, clumps: np.ndarray):
             out["nbr"] = new_slot[np.asarray(snap["nbr"])[:k][ok]].astype(np.int32)
             out["tpairs"] = np.zeros(int(ok.sum()), np.int32)    # the rebuild that follows remakes it
     out["trow_start"] = np.zeros(max(m, 1) + 1, np.int32)
-    tri = np.asarray(snap["tri_cand"])
-    if feats.meshes:      # remade by the rebuild that follows
+    if "mesh" in feats.wall_kinds:      # remade by the rebuild that follows
+        tri = np.asarray(snap["tri_cand"])
         out["tri_cand"] = np.zeros((max(m, 1), tri.shape[1]), tri.dtype)
         out["tri_cand_count"] = np.zeros(max(m, 1), np.int32)
 
@@ -283,8 +283,8 @@ def add(model: Model, snap: dict, extra: Model) -> tuple[Model, dict, np.ndarray
         rs = np.asarray(snap[rows])[: n + 1]
         out[rows] = np.concatenate([rs, np.full(k, rs[-1])]).astype(np.int32)    # empty rows
     out["trow_start"] = np.zeros(n + k + 1, np.int32)
-    tri = np.asarray(snap["tri_cand"])
-    if old.meshes:
+    if "mesh" in old.wall_kinds:
+        tri = np.asarray(snap["tri_cand"])
         out["tri_cand"] = np.zeros((n + k, tri.shape[1]), tri.dtype)
         out["tri_cand_count"] = np.zeros(n + k, np.int32)
     if new_cs.count:

@@ -60,6 +60,7 @@ def test_packing_accuracy_converges_to_the_reference_run():
     assert rows[0.05]["packing_position_error"] < rows[0.2]["packing_position_error"]
 
 
+@pytest.mark.slow   # 31 s; the other benchmarks' figures and JSON stay covered by default in this file
 def test_polydisperse_benchmark_writes_its_figures(tmp_path):
     out = tmp_path / "p.json"
     assert main(["bench", "polydisperse", "--n", "2000", "--steps", "20", "--json", str(out)]) == 0

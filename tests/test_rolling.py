@@ -38,6 +38,6 @@ def test_scene_without_rolling_resistance_compiles_without_it():
     b.add_ball(R, [0, 0, R])
     sim = Simulation(b.finalize(), Settings())
     f = sim.model.features
-    assert not f.rolling and f.planes == 0 and f.cylinders == 0 and f.meshes == 0 and not f.linear
+    assert not f.rolling and f.wall_kinds == () and not f.linear
     # rolling-history tables are not even allocated
     assert sim.engine.pair_mr.shape == (1,)

@@ -248,6 +248,7 @@ def test_report_and_make_help_start_without_taichi(made):
 TINY = SMALL.replace("diameter = 0.060", "diameter = 0.040").replace("height = 0.040", "height = 0.020")
 
 
+@pytest.mark.slow   # 47 s (one-thread kernels compile again); the engine's bit-identical determinism stays covered by default by tests/test_checkpoint.py
 def test_same_seed_same_specimen_bitwise_in_deterministic_mode():
     import tomllib
     from protocols.specimen import Specimen

@@ -69,8 +69,10 @@ def test_snapshots_follow_the_clock_at_the_configured_rate():
         assert s.wait_state("running", 120)
         wait_until(lambda: len(v.received) >= 12, what="12 snapshots at 8 Hz")
         s.rate = 2.0                                    # the rate can change while running
-        n = len(v.received)
-        wait_until(lambda: len(v.received) >= n + 4, what="4 snapshots at 2 Hz")
+        # snapshots taken before the change may still be on their way: wait for three gaps
+        # of the new period
+        wait_until(lambda: np.count_nonzero(np.diff([k for _, k in v.received]) == 128) >= 3,
+                   what="3 snapshots at 2 Hz")
         s.pause().result(60)
         steps = [k for _, k in v.received]
         assert steps[-1] == s.step                      # the paused state's own snapshot
