@@ -167,7 +167,9 @@ def _group_class():
         def upload(self):
             super().upload()
             length = np.asarray(self.table["cyl_length"], float)
-            load(self.cyl_length, np.where(np.isfinite(length), length, 1e300))
+            # unbounded: 1e300 in f64, inf in f32 (where 1e300 would overflow the cast)
+            big = 1e300 if self.cyl_length.dtype == ti.f64 else np.inf
+            load(self.cyl_length, np.where(np.isfinite(length), length, big))
 
         def position(self, k):
             return np.array(self.cyl_point[k], float)
