@@ -462,24 +462,27 @@ class Simulation:
                 "max_overlap": st["max_overlap"]}
 
     def unbalanced_force_ratio(self) -> float:
-        """PFC's mean unbalanced-force ratio (-): the mean over free balls of the magnitude of
-        their net force (their contacts' and bonds' forces plus gravity, N; damping and body
-        forces left out) over the mean magnitude of the contact forces (N), as of the last
-        force pass. Near 0 at equilibrium (PFC's usual limit is 1e-2 to 1e-3); 0 with no
-        contact."""
-        got = self.snapshot(what=("balls", "contacts"))
-        b, c = got["balls"], got["contacts"]
-        if not len(c["i"]):
-            return 0.0
-        net = b["mass"][:, None] * self.gravity[None, :]
-        np.add.at(net, c["i"], c["force"])
-        other = c["j"] >= 0
-        np.add.at(net, c["j"][other], -c["force"][other])
-        free = self.model.clumps.ball_clump < 0 if self.model.n_clumps else np.ones(len(b["mass"]), bool)
-        f = np.linalg.norm(c["force"], axis=1)
-        if not f.mean() > 0 or not free.any():
-            return 0.0
-        return float(np.linalg.norm(net[free], axis=1).mean() / f.mean())
+        """PFC's mean unbalanced-force ratio (-): the mean over particles (free balls and
+        whole clumps) of the magnitude of their net force (their contacts' and bonds' forces
+        plus gravity, N; damping and body forces left out) over the mean magnitude of the
+        contact forces (N), as of the last force pass. Near 0 at equilibrium (PFC's usual
+        limit is 1e-2 to 1e-3); inf with no contact (nothing is held)."""
+        def read():
+            got = self.snapshot(what=("balls", "contacts"))
+            b, c = got["balls"], got["contacts"]
+            if not len(c["i"]):
+                return math.inf
+            n, m, cs = len(b["mass"]), self.model.n_clumps, self.model.clumps
+            owner = cs.ball_clump if m else -np.ones(n, int)
+            body = np.where(owner >= 0, n + owner, np.arange(n))      # a clump's members are one body
+            mass = np.concatenate([np.where(owner >= 0, 0.0, b["mass"]), cs.mass[:m] if m else np.zeros(0)])
+            net = mass[:, None] * self.gravity[None, :]
+            np.add.at(net, body[c["i"]], c["force"])
+            other = c["j"] >= 0
+            np.add.at(net, body[c["j"][other]], -c["force"][other])
+            particle = np.concatenate([owner < 0, np.ones(m, bool)])
+            return float(np.linalg.norm(net[particle], axis=1).mean() / np.linalg.norm(c["force"], axis=1).mean())
+        return self._read("unbalanced_force_ratio", read)
 
     def measure(self, region: str | Region, samples: int = 400_000) -> dict:
         """Porosity (-), coordination number (-) and Love–Weber stress (Pa, tension +) in a region.

@@ -383,23 +383,8 @@ class Specimen(Protocol):
 
     def unbalanced_ratio(self, sim) -> float:
         """Mean unbalanced force (contacts and gravity) on a stone over the mean contact
-        force (-); inf with no contact. A clump is one stone: its members' forces summed."""
-        def read():
-            b = sim.snapshot(what=("balls",))["balls"]
-            c = sim.snapshot(what=("contacts",))["contacts"]
-            if len(c["i"]) == 0:
-                return math.inf
-            n = len(b["radius"])
-            owner = sim.model.clumps.ball_clump if sim.model.n_clumps else -np.ones(n, int)
-            body = np.where(owner >= 0, n + owner, np.arange(n))
-            mass = np.concatenate([np.where(owner >= 0, 0.0, b["mass"]), sim.model.clumps.mass[:sim.model.n_clumps]])
-            net = mass[:, None] * sim.gravity[None, :]
-            np.add.at(net, body[c["i"]], c["force"])
-            pair = c["j"] >= 0
-            np.add.at(net, body[c["j"][pair]], -c["force"][pair])
-            stones = np.concatenate([owner < 0, np.ones(sim.model.n_clumps, bool)])
-            return float(np.mean(np.linalg.norm(net[stones], axis=1)) / np.mean(np.linalg.norm(c["force"], axis=1)))
-        return sim._read("specimen_unbalanced", read)
+        force (-); inf with no contact. A clump is one stone (``Simulation.unbalanced_force_ratio``)."""
+        return sim.unbalanced_force_ratio()
 
     def stone_centres(self, sim) -> np.ndarray:
         """Centres (m) of the stones: balls, or clumps' centroids."""
