@@ -1,6 +1,7 @@
 """The ``mastic`` command line.
 
-  mastic demo [--out DIR]            pour spheres into a cylinder, print the bed's porosity
+  mastic demo [--out DIR]            the small virtual triaxial test series: prints c and φ
+  mastic demo --pour [--out DIR]     pour spheres into a cylinder, print the bed's porosity
   mastic run SCENE.toml --out DIR    run a scene file into a run directory
   mastic run triaxial [CONFIG] --out DIR   the virtual triaxial test series: c and φ
   mastic shape ...                   aggregate shape utility (params, make, fill)
@@ -39,25 +40,40 @@ def _run(args) -> int:
 def _run_protocol(args) -> int:
     from .protocol_run import run_protocol
     res = run_protocol(args.scene, args.config, args.out, overwrite=args.overwrite, quiet=args.quiet)
-    s = res["summary"]
     if args.scene == "triaxial":
-        for t in s["tests"]:
-            print(f"σ3 = {t['confining_pressure'] / 1e6:.3g} MPa: peak σ1−σ3 = {t['peak_deviator_stress'] / 1e6:.4g} MPa "
-                  f"at εa = {100 * t['axial_strain_at_peak']:.2f} %, E50 = {t['e50'] / 1e6:.4g} MPa")
-        se = s.get("cohesion_se")
-        print(f"Mohr–Coulomb: c = {s['cohesion'] / 1e6:.4g} MPa"
-              + (f" ± {se / 1e6:.2g}" if se is not None else "")
-              + f", φ = {s['friction_angle_deg']:.1f}°"
-              + (f" ± {s['friction_angle_se_deg']:.1f}°" if s.get("friction_angle_se_deg") is not None else "")
-              + f" (R² = {s['r2']:.3f}) -> {os.path.abspath(args.out)}")
+        _print_triaxial(res["summary"], args.out)
     return 0
 
 
+def _print_triaxial(s: dict, out: str) -> None:
+    """The series' figures as a laboratory reports them (MPa, degrees), on stdout."""
+    for t in s["tests"]:
+        print(f"σ3 = {t['confining_pressure'] / 1e6:.3g} MPa: peak σ1−σ3 = {t['peak_deviator_stress'] / 1e6:.4g} MPa "
+              f"at εa = {100 * t['axial_strain_at_peak']:.2f} %, E50 = {t['e50'] / 1e6:.4g} MPa")
+    se = s.get("cohesion_se")
+    print(f"Mohr–Coulomb: c = {s['cohesion'] / 1e6:.4g} MPa"
+          + (f" ± {se / 1e6:.2g}" if se is not None else "")
+          + f", φ = {s['friction_angle_deg']:.1f}°"
+          + (f" ± {s['friction_angle_se_deg']:.1f}°" if s.get("friction_angle_se_deg") is not None else "")
+          + f" (R² = {s['r2']:.3f}) -> {os.path.abspath(out)}")
+
+
 def _demo(args) -> int:
+    if not args.pour:
+        if args.balls is not None or args.duration is not None:
+            from dem.errors import ConfigError
+            raise ConfigError("--balls" if args.balls is not None else "--duration",
+                              args.balls if args.balls is not None else args.duration,
+                              "applies to the pour only (mastic demo --pour)")
+        from .protocol_run import run_protocol
+        res = run_protocol("triaxial", None, args.out, overwrite=args.overwrite, quiet=args.quiet)
+        _print_triaxial(res["summary"], args.out)
+        return 0
     from .demo import run_demo
     from .rundir import sigterm_raises
     with sigterm_raises():
-        res = run_demo(args.out, count=args.balls, duration=args.duration, overwrite=args.overwrite,
+        res = run_demo(args.out, count=2000 if args.balls is None else args.balls,
+                       duration=0.5 if args.duration is None else args.duration, overwrite=args.overwrite,
                        quiet=args.quiet)
     bed = res["bed"]
     print(f"settled bed of {res['balls']} spheres in a Ø{bed['mould_diameter'] * 1000:.0f} mm mould: "
@@ -104,10 +120,15 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_run)
-    d = sub.add_parser("demo", help="pour spheres into a cylinder and measure the settled bed")
+    d = sub.add_parser("demo", help="the small virtual triaxial test series (c and φ); --pour: a pour of spheres",
+                       description="Without options: the embedded small virtual triaxial test (the default of "
+                                   "`mastic run triaxial`): makes an AC-13 specimen, tests it at four confining "
+                                   "pressures and prints the Mohr–Coulomb c and φ. With --pour: pours spheres into "
+                                   "a cylinder and prints the settled bed's porosity.")
     d.add_argument("--out", default="mastic-demo", help="run directory to write (default: mastic-demo)")
-    d.add_argument("--balls", type=int, default=2000, help="number of spheres (default 2000)")
-    d.add_argument("--duration", type=float, default=0.5, help="simulated time in s (default 0.5)")
+    d.add_argument("--pour", action="store_true", help="the pour of spheres instead of the triaxial test")
+    d.add_argument("--balls", type=int, help="number of spheres of the pour (default 2000)")
+    d.add_argument("--duration", type=float, help="simulated time of the pour in s (default 0.5)")
     d.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     d.add_argument("--quiet", action="store_true", help="no progress bar")
     d.set_defaults(func=_demo)

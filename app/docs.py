@@ -2,7 +2,7 @@
 
     python -m app.docs notebooks [NAME.ipynb ...]   run assets/notebooks/* and store their outputs
     python -m app.docs viewer [--out docs/images/viewer.png]       the live viewer page
-    python -m app.docs demo-plot RUN_DIR [--out docs/images/demo_bed.png]   from ``mastic demo``
+    python -m app.docs demo-plot RUN_DIR [--out docs/images/demo_bed.png]   from ``mastic demo --pour``
 
 Needs the test extra (nbclient, Playwright) and Debian's chromium (``.ci/browser-setup.sh``).
 
@@ -203,7 +203,7 @@ def viewer_screenshot(out: str, balls: int = 2000, duration: float = 0.5, color_
 
 
 def demo_plot(run_dir: str, out: str) -> str:
-    """Two panels from a ``mastic demo`` run directory: the kinetic energy of the pour on a
+    """Two panels from a ``mastic demo --pour`` run directory: the kinetic energy of the pour on a
     log scale, and the floor's reaction against the bed's weight, as the bed settles."""
     import json
     import matplotlib
@@ -263,7 +263,7 @@ def main(argv=None) -> int:
     v.add_argument("--out", default=os.path.join(IMAGES, "viewer.png"))
     v.add_argument("--balls", type=int, default=2000)
     v.add_argument("--duration", type=float, default=0.5)
-    d = sub.add_parser("demo-plot", help="plot of a mastic demo run directory")
+    d = sub.add_parser("demo-plot", help="plot of a mastic demo --pour run directory")
     d.add_argument("run_dir")
     d.add_argument("--out", default=os.path.join(IMAGES, "demo_bed.png"))
     a = p.parse_args(argv)

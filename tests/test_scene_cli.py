@@ -134,7 +134,7 @@ def test_bad_input_from_a_fresh_process_has_no_traceback(tmp_path):
 
 def test_demo_writes_a_settled_bed(tmp_path, capsys):
     out = tmp_path / "demo"
-    assert main(["demo", "--out", str(out), "--balls", "400", "--duration", "0.3", "--quiet"]) == 0
+    assert main(["demo", "--pour", "--out", str(out), "--balls", "400", "--duration", "0.3", "--quiet"]) == 0
     res = json.loads((out / "result.json").read_text())
     bed = res["bed"]
     # a settled bed of frictional spheres: random loose to dense packing

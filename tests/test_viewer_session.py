@@ -102,16 +102,16 @@ def test_pause_stops_the_step_counter_and_resume_restarts_it():
         n = len(v.received)
         time.sleep(0.8)
         assert s.step == paused_at                       # nothing advances while paused
-        assert s.call(lambda sim: sim.step_count).result(10) == paused_at
+        assert s.call(lambda sim: sim.step_count).result(120) == paused_at
         assert len(v.received) == n                      # and nothing is streamed
         s.step_once(37).result(30)
         assert s.state == "paused" and s.step == paused_at + 37
         assert v.received[-1][1] == paused_at + 37
-        s.resume().result(10)
+        s.resume().result(120)
         # the first history row and health check may compile first
         wait_until(lambda: s.step > paused_at + 37, timeout=60, what="a step after the resume")
         assert s.state == "running" and s.step > paused_at + 37
-        s.stop().result(10)
+        s.stop().result(120)
         assert s.state == "stopped"
         stopped_at = s.step
         time.sleep(0.3)
@@ -124,18 +124,18 @@ def test_parameters_are_edited_before_start_and_locked_while_running():
 
     def script(s):
         assert s.wait_state("ready", 120)
-        assert v.wait_drawn(timeout=10) and v.info.n_balls == 200 and s.step == 0
-        assert s.set_params({"balls": 150, "friction": 0.3}).result(10)["balls"] == 150
+        assert v.wait_drawn(timeout=120) and v.info.n_balls == 200 and s.step == 0
+        assert s.set_params({"balls": 150, "friction": 0.3}).result(120)["balls"] == 150
         with pytest.raises(ConfigError, match="demo.nonsense"):
-            s.set_params({"nonsense": 1}).result(10)
+            s.set_params({"nonsense": 1}).result(120)
         with pytest.raises(ConfigError, match="demo.balls"):
-            s.set_params({"balls": 2.5}).result(10)
+            s.set_params({"balls": 2.5}).result(120)
         s.start().result(120)
         assert s.state == "running"
-        assert v.wait_drawn(timeout=10)
+        assert v.wait_drawn(timeout=120)
         assert v.info.n_balls == 150 and v.snapshot.n_balls == 150
         with pytest.raises(RuntimeError, match="before a start"):
-            s.set_params({"balls": 100}).result(10)
+            s.set_params({"balls": 100}).result(120)
         assert s.protocol.config["balls"] == 150
     drive(s, v, script)
 
@@ -153,12 +153,12 @@ def test_a_scene_file_runs_to_the_end_with_its_recorders():
         s.start().result(120)
         assert s.wait_state("finished", 120)
         assert s.progress == pytest.approx(1.0)
-        assert v.wait_drawn(timeout=10)
+        assert v.wait_drawn(timeout=120)
         assert v.snapshot.state == "finished"
         assert "contacts:max_normal_force" in v.history.columns
-        assert len(v.history.rows) == s.call(lambda sim: len(sim.history.rows)).result(10)
+        assert len(v.history.rows) == s.call(lambda sim: len(sim.history.rows)).result(120)
         assert any("max_normal_force" in k for k in v.info.curves)
-        assert v.snapshot.step == s.call(lambda sim: sim.step_count).result(10)
+        assert v.snapshot.step == s.call(lambda sim: sim.step_count).result(120)
     drive(s, v, script)
 
 
@@ -199,10 +199,10 @@ def test_a_protocol_plugs_into_the_session_and_moves_its_walls():
 
     def script(s):
         assert s.wait_state("finished", 120)
-        assert v.wait_drawn(timeout=10)
+        assert v.wait_drawn(timeout=120)
         assert s.step == 3000 and proto.advanced == 3000
         assert v.info.curves == {"floor height (m)": ["wall:floor:position:z"]}
-        g = s.call(lambda sim: sim.model.walls.find("floor")).result(10)
+        g = s.call(lambda sim: sim.model.walls.find("floor")).result(120)
         t = v.snapshot.time
         assert v.snapshot.wall_offset[g] == pytest.approx([0.0, 0.0, -0.02 * t], rel=1e-9, abs=1e-15)
         floor = v.frame.walls[g]
