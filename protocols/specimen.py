@@ -91,7 +91,11 @@ SECTIONS: dict[str, dict[str, Key]] = {
         "elongation": Key("float", 0.7, "-", "Zingg ratio I/L of the clump shapes", min=0.0, max=1.0, min_open=True),
         "flatness": Key("float", 0.7, "-", "Zingg ratio S/I of the clump shapes", min=0.0, max=1.0, min_open=True),
         "spheres_per_clump": Key("int", 8, "-", "member spheres filling each clump shape", min=1),
-        "route": Key("str", "direct", "-", "direct generation (replacement of base balls comes later)", ("direct",)),
+        "route": Key("str", "direct", "-", "direct: clumps placed in the cloud; replace: a compacted sphere specimen "
+                     "whose balls are then replaced by clumps (protocols.replacement)", ("direct", "replace")),
+        "replace_by": Key("str", "volume", "-", "route replace: each clump gets its ball's volume (the default: "
+                          "keeps the compacted coarse fraction and volumetrics; sieve sizes shift finer) or its "
+                          "sieve size (keeps the gradation)", ("volume", "sieve_size")),
         "youngs_modulus": Key("float", 5.5e10, "Pa", "Young's modulus of the stones (limestone ≈ 50–70 GPa)",
                               min=0.0, min_open=True),
         "poisson_ratio": Key("float", 0.25, "-", "Poisson's ratio of the stones", min=-1.0, max=0.5, min_open=True),
@@ -316,7 +320,9 @@ class Specimen(Protocol):
     def check(self, cfg: dict) -> None:
         """Everything that can be known before the dynamics: the stones' sizes, the mould
         against the largest stone, the target fraction. Sets ``self.plan``."""
+        from protocols.replacement import prepare
         self.plan = plan(cfg, self.gradation, self.mix)
+        self.plan["replacement"] = prepare(cfg, self.plan)
 
     # ---- scene -------------------------------------------------------------------------
     def build(self):
@@ -339,10 +345,10 @@ class Specimen(Protocol):
             b.add_balls(0.5 * p["diameters"], p["centres"], material="stone")
         else:
             from dem.clumps import random_quaternions
-            quats = random_quaternions(len(p["centres"]), np.random.default_rng([c["seed"], 3]))
+            quats = cl.get("orientation", random_quaternions(len(p["centres"]), np.random.default_rng([c["seed"], 3])))
             for x, q, w, sc in zip(p["centres"], quats, cl["which"], cl["scale"]):
                 b.add_clump(cl["templates"][w], x, q, material="stone", scale=float(sc))
-        top = p["cloud_height"]
+        top = p.get("platen_height", p["cloud_height"])     # a replacement's scene: the compacted height
         b.add_plane([0, 0, 0], [0, 0, 1], "steel", name="base")
         b.add_plane([0, 0, top], [0, 0, -1], "steel", name="platen")
         if mould.shape == "cylinder":
@@ -355,7 +361,8 @@ class Specimen(Protocol):
                                 ("y-", [0, -hw, 0], [0, 1, 0]), ("y+", [0, hw, 0], [0, -1, 0])):
                 b.add_plane(pt, n, "steel", name=f"mould{name}")
         settings = Settings(dt="auto", safety=comp["safety"], gravity=(0.0, 0.0, -9.81),
-                            local_damping=comp["local_damping"], deterministic=c["deterministic"])
+                            local_damping=comp["local_damping"], deterministic=c["deterministic"],
+                            **p.get("settings", {}))     # a replacement's scene starts overlapped
         sim = Simulation(b.finalize(), settings)
         self.mass = p["solid_volume"] * c["mix"]["aggregate_density"] * comp["density_scaling"]     # kg
         self._figures = {}
@@ -480,6 +487,9 @@ class Specimen(Protocol):
                                 f"{self.config['compaction']['max_steps']} (phase {self.phase}, platen at "
                                 f"{self.height(self.sim) * 1e3:.3f} mm of {self.plan['target_height'] * 1e3:.3f} mm); "
                                 "raise max_steps or the limits")
+        if self.plan["replacement"] is not None and not self.sim.model.n_clumps:
+            from protocols.replacement import replace_and_relax
+            res = replace_and_relax(self, progress, stop, chunk)
         x = self.stone_centres(self.sim)
         mould = self.plan["mould"]
         # a stone pressed into a wall touches it; one whose centre is beyond a wall has left
@@ -547,7 +557,8 @@ class Specimen(Protocol):
                 "target_height": p["target_height"], "bed_height": float(np.max(b["position"][:, 2] + b["radius"])),
                 "platen_stress": self.platen_stress(sim), "unbalanced_ratio": self.unbalanced_ratio(sim),
                 "kinetic_energy_per_kg": self.specific_kinetic_energy(sim), "contacts": c["count"],
-                "scaling": {"kind": "density", "factor": self.config["compaction"]["density_scaling"]}}
+                "scaling": {"kind": "density", "factor": self.config["compaction"]["density_scaling"]},
+                **(p["replacement"] or {}).get("figures", {})}
 
     def max_overlap_ratio(self, sim) -> float:
         """Largest overlap of two stones over the smaller radius, or of a stone with a wall
@@ -654,7 +665,7 @@ def plan(cfg: dict, grad, mix) -> dict:
     part = cfg["particles"]
     clumps = None
     law = None
-    if part["shape"] != "sphere":
+    if part["shape"] != "sphere" and part["route"] == "direct":
         clumps = clump_templates(part, cfg["seed"])
         # one volume law for the sampling: the templates' mean volume per sieve size cubed
         law = scaled_volume(float(np.mean(clumps["k"])), 1.0)
