@@ -4,12 +4,16 @@ Facts checked: replacement by volume conserves the total solid volume (each clum
 true-shape mesh volume against its ball's π d³/6, 0.1 %), replacement by sieve size keeps
 each stone's sieve size (shapes.sieve on the placed mesh, 0.1 %); the placements are
 seeded (same seed, same placements) and the orientations differ between stones; in the
-small variant made through `Specimen.run` (AC-13 cut at 4.75 mm, a Ø40 × 30 mm mould,
-E = 0.5 GPa as tests/test_specimen.py's small config), each clump's centroid starts at its
-ball's centre (1e-9 m), the relaxation brings the largest overlap below the one it started
-from and the stones to rest (the compaction's limits), no member sphere ends outside the
-mould by more than the largest overlap, and the coarse fraction is still the target
-(0.5 percentage points). Bad input is a one-line error naming the key.
+small variant made through `Specimen.run` (tests/test_specimen.py's small config, AC-13 cut
+at 4.75 mm, in a Ø40 × 30 mm mould, about 50 stones; E = 0.1 GPa, local damping 0.7 and a
+denser cloud for fewer steps: the facts do not depend on them), each clump's centroid
+starts at its ball's centre (1e-9 m) turned as placed, the relaxation brings the largest
+overlap below the one it started from and the stones to rest (the compaction's limits),
+the engine's largest overlap (its contacts) is the numpy one (every pair, 1e-6), no member
+sphere ends outside the mould by more than the largest overlap, and the coarse fraction is
+still the target (0.5 percentage points). Slow: ellipsoids, and replacement by sieve size.
+Bad input is a one-line error naming the key. The default part costs 72 s on the shared
+2-core machine at load 7 (41 s of CPU), most of it the two scenes' kernel compiles.
 """
 import json
 import math
