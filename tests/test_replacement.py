@@ -216,6 +216,10 @@ def test_clumps_replace_the_balls_and_relax(made):
     assert s["clump_volume"] == pytest.approx(s["base_ball_volume"], rel=1e-3)
     assert abs(s["coarse_volume_fraction"] - s["target_coarse_volume_fraction"]) < 0.005
     assert s["route"] == "replace" and s["replace_by"] == "volume"
+    # one history through compaction and relaxation: every step counted once, in order
+    steps = spec.sim.history.column("step")
+    assert steps[0] == 0 and np.all(np.diff(steps) >= 0)
+    assert steps[-1] == spec.sim.step_count == s["compaction_steps"] + s["relaxation_steps"]
 
 
 @pytest.mark.slow
