@@ -89,6 +89,26 @@ def test_expanding_cylinder_kicks_an_outside_ball():
     assert post.radial_velocity == w
 
 
+def test_lengthening_cylinder_kicks_a_ball_beyond_its_far_rim():
+    """A finite tube whose length grows at w from 3 skins away meets a resting ball beyond
+    its far end, on the rim circle's line, and sends it off along the axis at 2 w (the rim
+    moves with the far end: its travel triggers a rebuild); the length grows by w t and
+    the axis point stays put."""
+    w, Rc, L0, gap = 0.2, 0.02, 0.05, 3e-3
+    b = _builder()
+    b.add_ball(R, [Rc, 0, L0 + R + gap])
+    b.add_cylinder([0, 0, 0], [0, 0, 1], Rc, length=L0, name="ring")
+    sim = Simulation(b.finalize(), Settings(gravity=(0, 0, 0), skin=1e-3))
+    ring = sim.walls["ring"]
+    assert ring.length == pytest.approx(L0) and ring.length_rate == 0.0
+    ring.length_rate = w
+    run_until_separated(sim)
+    np.testing.assert_allclose(sim.ball_vector(0, "velocity"), [0, 0, 2 * w], rtol=1e-3, atol=1e-9)
+    assert ring.length == pytest.approx(L0 + w * sim.time, rel=1e-9)
+    np.testing.assert_allclose(ring.position, [0, 0, 0], atol=1e-15)
+    assert ring.lateral_area == pytest.approx(2 * math.pi * Rc * ring.length, rel=1e-12)
+
+
 def test_bad_handle_use_is_a_config_error():
     b = _builder()
     b.add_ball(R, [0, 0, R])
@@ -106,6 +126,11 @@ def test_bad_handle_use_is_a_config_error():
         sim.walls["floor"].servo(radial_stress=1e5)
     with pytest.raises(ConfigError, match="walls.floor.velocity"):
         sim.walls["floor"].velocity = [0, 0]
+    b = _builder()
+    b.add_ball(R, [0, 0, 0])
+    b.add_cylinder([0, 0, 0], [0, 0, 1], 0.02, name="tube")
+    with pytest.raises(ConfigError, match="walls.tube.length_rate"):
+        Simulation(b.finalize(), Settings(gravity=(0, 0, 0))).walls["tube"].length_rate = 0.1
 
 
 def _column(sigma, gap):

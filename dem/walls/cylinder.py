@@ -1,5 +1,8 @@
 """Cylinder walls: a tube about an axis, balls inside or outside it; a finite cylinder
-also has the two rim circles at its ends. The radius may move (radial velocity, servo)."""
+also has the two rim circles at its ends. The radius may move (radial velocity, servo), and
+so may a finite cylinder's length (its far end, at ``point + length·axis``, moves along
+the axis at the length rate: a ring of a triaxial test's stacked lateral boundary that
+follows the platens)."""
 from __future__ import annotations
 
 import functools
@@ -82,11 +85,11 @@ class Cylinder(WallKind):
         return {"axis": np.asarray(table["cyl_axis"][k], float), "length": float(table["cyl_length"][k]),
                 "inside": bool(table["cyl_inside"][k])}
 
-    def surface(self, table, k, lo, hi, radius=None):
+    def surface(self, table, k, lo, hi, radius=None, length=None):
         # an unbounded tube is drawn over the domain's extent along its axis
         p, a = np.asarray(table["cyl_point"][k], float), np.asarray(table["cyl_axis"][k], float)
-        length = float(table["cyl_length"][k])
-        if np.isfinite(length):
+        length = float(table["cyl_length"][k] if length is None else length)
+        if np.isfinite(length) and length < UNBOUNDED:
             start, stop = 0.0, length
         else:
             corners = np.array(np.meshgrid(*zip(lo, hi), indexing="ij")).reshape(3, -1).T
@@ -141,11 +144,13 @@ def _group_class():
     @ti.data_oriented
     class CylinderWalls(WallGroup):
         STATE = ("cyl_point", "cyl_velocity", "cyl_spin", "cyl_angle", "cyl_radius", "cyl_radial_velocity",
-                 "cyl_point_ref", "cyl_radius_ref")
+                 "cyl_point_ref", "cyl_radius_ref", "cyl_length", "cyl_length_rate", "cyl_length_ref")
         STATIC = ("cyl_axis", "cyl_inside", "cyl_material")
         velocity_field = "cyl_velocity"
         radius_field = "cyl_radius"
         radial_velocity_field = "cyl_radial_velocity"      # dR/dt (m/s)
+        length_field = "cyl_length"                        # live length (m; ≥ UNBOUNDED: none)
+        length_rate_field = "cyl_length_rate"              # dL/dt (m/s)
         radial = True
 
         def allocate(self, n_balls, caps):
@@ -160,9 +165,11 @@ def _group_class():
             self.cyl_angle = ti.field(real, n)
             self.cyl_material = ti.field(ti.i32, n)
             self.cyl_radial_velocity = ti.field(real, n)
-            # axis point and radius at the last rebuild (``travel``)
+            self.cyl_length_rate = ti.field(real, n)
+            # axis point, radius and length at the last rebuild (``travel``)
             self.cyl_point_ref = ti.Vector.field(3, preal, n)
             self.cyl_radius_ref = ti.field(real, n)
+            self.cyl_length_ref = ti.field(real, n)
 
         def upload(self):
             super().upload()
@@ -170,6 +177,7 @@ def _group_class():
             # unbounded: 1e300 in f64, inf in f32 (where 1e300 would overflow the cast)
             big = 1e300 if self.cyl_length.dtype == ti.f64 else np.inf
             load(self.cyl_length, np.where(np.isfinite(length), length, big))
+            load(self.cyl_length_ref, np.where(np.isfinite(length), length, big))
 
         def position(self, k):
             return np.array(self.cyl_point[k], float)
@@ -183,6 +191,10 @@ def _group_class():
             # the face and the rims move with the axis, the spin and the change of radius
             v_wall = (self.cyl_velocity[w] + (self.cyl_spin[w] * a).cross(arm)
                       + self.cyl_radial_velocity[w] * u)
+            # beyond the far end the rim moves with the length too (only a changing length
+            # touches the sum: a fixed cylinder's contacts are computed as before)
+            if self.cyl_length_rate[w] != 0.0 and rel.dot(a) > self.cyl_length[w]:
+                v_wall += self.cyl_length_rate[w] * a
             return delta, n, v_wall, self.cyl_material[w]
 
         @ti.func
@@ -194,17 +206,23 @@ def _group_class():
             self.cyl_point[w] += dt * self.cyl_velocity[w]
             self.cyl_radius[w] += dt * self.cyl_radial_velocity[w]
             self.cyl_angle[w] += dt * self.cyl_spin[w]
+            if self.cyl_length_rate[w] != 0.0:
+                self.cyl_length[w] += dt * self.cyl_length_rate[w]
 
         @ti.func
         def travel(self, w):
-            # the axis point's travel plus the change of radius
-            return (ti.cast(self.cyl_point[w] - self.cyl_point_ref[w], self.real).norm()
-                    + ti.abs(self.cyl_radius[w] - self.cyl_radius_ref[w]))
+            # the axis point's travel plus the change of radius and (the far rim) of length
+            t = (ti.cast(self.cyl_point[w] - self.cyl_point_ref[w], self.real).norm()
+                 + ti.abs(self.cyl_radius[w] - self.cyl_radius_ref[w]))
+            if self.cyl_length[w] != self.cyl_length_ref[w]:
+                t += ti.abs(self.cyl_length[w] - self.cyl_length_ref[w])
+            return t
 
         @ti.func
         def mark(self, w):
             self.cyl_point_ref[w] = self.cyl_point[w]
             self.cyl_radius_ref[w] = self.cyl_radius[w]
+            self.cyl_length_ref[w] = self.cyl_length[w]
 
         @ti.func
         def radial_push(self, w, x, f):

@@ -86,8 +86,33 @@ class WallHandle:
 
     @property
     def length(self) -> float:
-        """Length of a cylinder along its axis (m; inf when unbounded)."""
-        return float(self._geometry("length"))
+        """Length of a cylinder along its axis now (m; inf when unbounded)."""
+        length = float(self._geometry("length"))
+        grp = self._group()
+        field = getattr(grp, "length_field", None)
+        if field is None or not length < UNBOUNDED:
+            return length
+        return float(getattr(grp, field)[self._local])
+
+    @property
+    def length_rate(self) -> float:
+        """Rate of change of a finite cylinder's length (m/s; > 0 grows): its far end, at
+        ``position + length·axis``, moves along the axis at this speed relative to the axis
+        point (0 for a wall kind without a moving length)."""
+        grp = self._group()
+        field = getattr(grp, "length_rate_field", None)
+        return 0.0 if field is None else float(getattr(grp, field)[self._local])
+
+    @length_rate.setter
+    def length_rate(self, value: float) -> None:
+        grp = self._group()
+        if getattr(grp, "length_rate_field", None) is None or not float(self._geometry("length")) < UNBOUNDED:
+            raise ConfigError(f"walls.{self.name}.length_rate", value, "only a finite cylinder's length can move")
+        v = float(value)
+        if not math.isfinite(v):
+            raise ConfigError(f"walls.{self.name}.length_rate", value, "must be a finite number (m/s)")
+        self.fit_step(abs(v))
+        getattr(grp, grp.length_rate_field)[self._local] = v
 
     @property
     def axis(self) -> np.ndarray:
