@@ -120,6 +120,35 @@ class _TestEnds(StopCriterion):
         return max(1, t.consolidation_steps + shear - sim.step_count)
 
 
+class _RingFollower:
+    """A controller (``Simulation.controllers``) that keeps a stack of rings spanning the
+    specimen: ring i of N spans [z_b + i (z_t − z_b)/N, z_b + (i + 1)(z_t − z_b)/N] between
+    the bottom (z_b) and top (z_t) platens, so the rings shorten with the specimen as a
+    membrane's hoops do, end to end, never apart. Every ``every`` steps (after the top
+    platen's servo has set its speed) each ring's axis point gets the velocity of its
+    place in the stack and its length the rate (v_t − v_b)/N, plus what closes any drift
+    from that place within the next ``every`` steps; between updates the platens move at
+    constant speed, so the stack follows them exactly (to rounding)."""
+
+    def __init__(self, test, every: int):
+        self.test = test
+        self.every = int(every)
+
+    def update(self, sim) -> None:
+        t = self.test
+        n = len(t.rings)
+        zb, zt = float(t.bottom.position[2]), float(t.top.position[2])
+        vb, vt = float(t.bottom.velocity[2]), float(t.top.velocity[2])
+        span = self.every * sim.dt
+        for i, ring in enumerate(t.rings):
+            p = ring.position
+            z = zb + (zt - zb) * i / n
+            length = (zt - zb) / n
+            v = vb + (vt - vb) * i / n + (z - float(p[2])) / span
+            ring.velocity = [0.0, 0.0, v]
+            ring.length_rate = (vt - vb) / n + (length - ring.length) / span
+
+
 TEST_KEYS = {
     "confining_pressure": Key("float", 1.0e5, "Pa", "confining pressure σ3 held by the lateral servo", min=0.0),
     "axial_strain_rate": Key("float", None, "1/s",
@@ -144,6 +173,12 @@ TEST_KEYS = {
     "servo_max_speed": Key("float", 0.05, "m/s", "speed limit of the servo-controlled walls", min=0.0,
                            min_open=True),
     "servo_every": Key("int", 10, "-", "steps between servo updates", min=1),
+    "boundary": Key("str", "cylinder", "-", "lateral boundary: one rigid cylinder, or a stack of rings (independent "
+                    "frictionless cylinder segments, each with its own servo: the specimen can bulge)",
+                    choices=("cylinder", "rings")),
+    "rings": Key("int", 8, "-", "boundary = \"rings\": number of rings in the stack (8 on a Ø100 × 150 mm "
+                 "specimen: rings about 19 mm high, two coarse stones, enough contacts per ring for its servo "
+                 "and enough rings to resolve a barrel)", min=1, max=64),
     "platen_friction": Key("float", 0.0, "-", "friction coefficient between the particles and the platens "
                            "(0: lubricated ends; the lateral wall is always frictionless, as a membrane)", min=0.0),
     "local_damping": Key("float", 0.7, "-", "PFC local damping α for the quasi-static test (0 ≤ α < 1)",
@@ -198,7 +233,16 @@ class TriaxialTest(Protocol):
         cx, cy = pk.axis_xy
         b.add_plane([cx, cy, 0.0], [0, 0, 1], material=ends.name, name="bottom")
         b.add_plane([cx, cy, pk.height], [0, 0, -1], material=ends.name, name="top")
-        b.add_cylinder([cx, cy, 0.0], [0, 0, 1], pk.mould_radius, material=side.name, inside=True, name="side")
+        rings = cfg["boundary"] == "rings"
+        if rings:
+            # a stack of finite cylinders end to end over the specimen's height: ring i spans
+            # [i h/N, (i + 1) h/N] (the same product for one ring's end and the next's start)
+            n, hr = cfg["rings"], pk.height / cfg["rings"]
+            for i in range(n):
+                b.add_cylinder([cx, cy, i * hr], [0, 0, 1], pk.mould_radius, material=side.name, inside=True,
+                               length=hr, name=f"ring{i}")
+        else:
+            b.add_cylinder([cx, cy, 0.0], [0, 0, 1], pk.mould_radius, material=side.name, inside=True, name="side")
         if pk.bonds:
             b.add_bonds(**pk.bonds)
         model = b.finalize(energy=False, local_damping=cfg["local_damping"])
@@ -209,37 +253,98 @@ class TriaxialTest(Protocol):
             self.packing.d50 * math.sqrt(self.packing.material.density / p))
         self.top = sim.walls["top"]
         self.bottom = sim.walls["bottom"]
-        self.side = sim.walls["side"]
         kw = dict(gain=cfg["servo_gain"], max_speed=cfg["servo_max_speed"], every=cfg["servo_every"])
-        self.top_servo = self.top.servo(stress=p, area=self._area(), **kw)
-        self.side_servo = self.side.servo(radial_stress=p, area=self._lateral_area(), **kw)
+        if rings:
+            self.rings = [sim.walls[f"ring{i}"] for i in range(cfg["rings"])]
+            self.side = None
+            self.top_servo = self.top.servo(stress=p, area=self._area(), **kw)
+            # each ring holds the pressure on its own lateral area 2π r_i h_i (its servo
+            # reads the ring's live radius and length)
+            self.lateral_servos = [r.servo(radial_stress=p, **kw) for r in self.rings]
+            self.side_servo = None
+            # after the top servo in the controllers: the rings take its new speed at once
+            self.follower = _RingFollower(self, every=cfg["servo_every"])
+            sim.controllers.append(self.follower)
+            self.follower.update(sim)
+        else:
+            self.rings = None
+            self.side = sim.walls["side"]
+            self.top_servo = self.top.servo(stress=p, area=self._area(), **kw)
+            self.side_servo = self.side.servo(radial_stress=p, area=self._lateral_area(), **kw)
+            self.lateral_servos = [self.side_servo]
+        self.COLUMNS = TriaxialTest.COLUMNS + [f"ring{i}_{q}" for i in range(len(self.rings or ()))
+                                               for q in ("radius", "sigma3")]
         return sim
 
     def _height(self) -> float:
         return float(self.top.position[2] - self.bottom.position[2])
 
+    def _ring_shape(self) -> tuple[np.ndarray, np.ndarray]:
+        """Radii (m) and lengths (m) of the rings now."""
+        return (np.array([r.radius for r in self.rings]), np.array([r.length for r in self.rings]))
+
     def _area(self) -> float:
-        return math.pi * self.side.radius ** 2
+        """Cross-section the platens load (m²): πR², or with rings the stack's volume over its
+        height, Σ π r_i² h_i / Σ h_i (the mean section of the bulging specimen)."""
+        if self.rings is None:
+            return math.pi * self.side.radius ** 2
+        r, h = self._ring_shape()
+        return float(np.sum(math.pi * r * r * h) / np.sum(h))
 
     def _lateral_area(self) -> float:
-        return 2.0 * math.pi * self.side.radius * self._height()
+        """Area the lateral pressure acts on (m²): 2πRh, or the rings' Σ 2π r_i h_i."""
+        if self.rings is None:
+            return 2.0 * math.pi * self.side.radius * self._height()
+        r, h = self._ring_shape()
+        return float(np.sum(2.0 * math.pi * r * h))
+
+    def _volume(self) -> float:
+        """The specimen's volume inside the boundary (m³): πR²h, or Σ π r_i² h_i."""
+        if self.rings is None:
+            return math.pi * self.side.radius ** 2 * self._height()
+        r, h = self._ring_shape()
+        return float(np.sum(math.pi * r * r * h))
+
+    def _radius(self) -> float:
+        """The lateral boundary's radius (m): the cylinder's, or the rings' equivalent radius
+        √(A/π) of the mean section."""
+        return self.side.radius if self.rings is None else math.sqrt(self._area() / math.pi)
+
+    def ring_stresses(self) -> list[float]:
+        """Each ring's radial force over its own lateral area 2π r_i h_i (Pa); [] for the
+        single cylinder."""
+        if self.rings is None:
+            return []
+        return [r.radial_force / r.lateral_area for r in self.rings]
 
     # ---- readings ---------------------------------------------------------------------
     def wall_stresses(self) -> tuple[float, float]:
         """σ1 (Pa): the platens' mean axial force over πR²; σ3 (Pa): the lateral wall's radial
-        force over 2πRh (compression positive)."""
+        force over 2πRh (compression positive). With rings: over the mean section
+        Σ π r_i² h_i / Σ h_i, and the rings' total radial force over their total lateral area
+        Σ 2π r_i h_i."""
         f_axial = 0.5 * (float(self.top.force[2]) - float(self.bottom.force[2]))
-        return f_axial / self._area(), self.side.radial_force / self._lateral_area()
+        if self.rings is None:
+            return f_axial / self._area(), self.side.radial_force / self._lateral_area()
+        return f_axial / self._area(), sum(r.radial_force for r in self.rings) / self._lateral_area()
 
     def internal_stresses(self, sim) -> tuple[float, float, float]:
         """Love–Weber average over the specimen: σ1, σ3 (Pa, compression positive; σ3 the
         mean of the two horizontal normal stresses) and the coordination number (-)."""
         from dem.measure import Region
         z0 = float(self.bottom.position[2])
-        c = self.side.position
-        reg = Region.cylinder([c[0], c[1], z0], [0, 0, 1], self.side.radius, self._height())
-        m = sim.measure(reg, samples=1000)
-        s = -np.asarray(m["stress"])
+        if self.rings is None:
+            c = self.side.position
+            reg = Region.cylinder([c[0], c[1], z0], [0, 0, 1], self.side.radius, self._height())
+            m = sim.measure(reg, samples=1000)
+            s = -np.asarray(m["stress"])
+        else:
+            # every ball of the bulging stack lies within its widest ring; the sum over them
+            # is divided by the stack's own volume
+            c = self.rings[0].position
+            reg = Region.cylinder([c[0], c[1], z0], [0, 0, 1], max(r.radius for r in self.rings), self._height())
+            m = sim.measure(reg, samples=1000)
+            s = -np.asarray(m["stress"]) * (reg.volume / self._volume())
         return float(s[2, 2]), float(0.5 * (s[0, 0] + s[1, 1])), float(m["coordination_number"])
 
     # ---- stages -----------------------------------------------------------------------
@@ -259,7 +364,8 @@ class TriaxialTest(Protocol):
                 progress(done, None, f"{self.name}: consolidating, t = {self.sim.time:.4g} s")
 
     def advance(self, sim, steps: int, callback=None, callback_every: int = 100) -> None:
-        self.side_servo.area = self._lateral_area()
+        if self.side_servo is not None:
+            self.side_servo.area = self._lateral_area()
         if self.stage == "consolidate":
             self.top_servo.area = self._area()
         sim.run(steps=int(steps))
@@ -271,7 +377,7 @@ class TriaxialTest(Protocol):
     def _check_consolidated(self, sim) -> None:
         cfg = self.config
         tol = cfg["consolidation_tolerance"]
-        ok = abs(self.top_servo.error) < tol and abs(self.side_servo.error) < tol
+        ok = abs(self.top_servo.error) < tol and max(abs(s.error) for s in self.lateral_servos) < tol
         ok = ok and sim.unbalanced_force_ratio() < cfg["equilibrium_ratio"]
         self._settled = self._settled + 1 if ok else 0
         if self._settled >= 3:
@@ -279,32 +385,46 @@ class TriaxialTest(Protocol):
         elif sim.step_count >= cfg["max_consolidation_steps"]:
             raise ConfigError("triaxial.max_consolidation_steps", cfg["max_consolidation_steps"],
                               f"consolidation to {self.consolidation_pressure:g} Pa did not converge (servo errors "
-                              f"{self.top_servo.error:+.3f} top, {self.side_servo.error:+.3f} side); "
+                              f"{self.top_servo.error:+.3f} top, "
+                              f"{max((s.error for s in self.lateral_servos), key=abs):+.3f} side); "
                               "raise it or loosen consolidation_tolerance")
 
     def _start_shear(self, sim) -> None:
         cfg, pk = self.config, self.packing
         self.consolidation_steps = sim.step_count
-        self.h0, self.r0 = self._height(), self.side.radius
+        self.h0, self.r0 = self._height(), self._radius()
+        self.v0 = self._volume()
         self.s1_0, self.s3_0 = self.wall_stresses()
-        self.porosity_consolidated = 1.0 - float(np.sum(4.0 / 3.0 * np.pi * pk.radius ** 3)) / (
-            math.pi * self.r0 ** 2 * self.h0)
+        if self.rings is None:
+            self.porosity_consolidated = 1.0 - float(np.sum(4.0 / 3.0 * np.pi * pk.radius ** 3)) / (
+                math.pi * self.r0 ** 2 * self.h0)
+        else:
+            self.porosity_consolidated = 1.0 - float(np.sum(4.0 / 3.0 * np.pi * pk.radius ** 3)) / self.v0
+            self.ring_r0 = self._ring_shape()[0]
         self.top_servo.stop()
         v = 0.5 * self.rate * self.h0
         self.top.velocity = [0.0, 0.0, -v]
         self.bottom.velocity = [0.0, 0.0, v]
+        if self.rings is not None:
+            # the platens' speeds are constant from now: the rings need setting once a chunk
+            self.follower.every = self.chunk_steps
+            self.follower.update(sim)
         if cfg["confining_pressure"] > 0:
-            self.side_servo.area = self._lateral_area()
+            if self.side_servo is not None:
+                self.side_servo.area = self._lateral_area()
         else:   # unconfined: the lateral wall steps back out of the way
-            self.side_servo.stop()
-            self.side.radial_velocity = 10.0 * v
+            for s, w in zip(self.lateral_servos, self.rings or [self.side]):
+                s.stop()
+                w.radial_velocity = 10.0 * v
         self.stage = "shear"
         self._record(sim)
 
     def _shear(self, sim) -> None:
         cfg = self.config
-        if cfg["confining_pressure"] <= 0 and self.side.radius > 1.3 * self.r0:
-            self.side.radial_velocity = 0.0
+        if cfg["confining_pressure"] <= 0:
+            for w in self.rings or [self.side]:
+                if w.radius > 1.3 * self.r0:
+                    w.radial_velocity = 0.0
         ea = 1.0 - self._height() / self.h0
         if ea >= self.rows[-1][1] + cfg["record_strain"] or ea >= cfg["max_axial_strain"]:
             self._record(sim)
@@ -325,9 +445,12 @@ class TriaxialTest(Protocol):
     def _record(self, sim) -> None:
         s1, s3 = self.wall_stresses()
         lw1, lw3, cn = self.internal_stresses(sim)
-        h, r = self._height(), self.side.radius
+        h, r = self._height(), self._radius()
         ea = 1.0 - h / self.h0
-        ev = 1.0 - (r * r * h) / (self.r0 ** 2 * self.h0)
+        if self.rings is None:
+            ev = 1.0 - (r * r * h) / (self.r0 ** 2 * self.h0)
+        else:
+            ev = 1.0 - self._volume() / self.v0
         s3_target = self.config["confining_pressure"]
         err = (s3 - s3_target) / s3_target if s3_target > 0 else 0.0
         # an unconfined test's mean stress falls to 0 where I means nothing: at least the
@@ -336,7 +459,10 @@ class TriaxialTest(Protocol):
                 1e-9 * self.consolidation_pressure)
         inertial = stress_strain.inertial_number(self.rate, self.packing.d50, self.packing.material.density, p)
         q = s1 - s3
-        self.rows.append([sim.time, ea, ev, s1, s3, q, err, inertial, cn, lw1, lw3, h, r])
+        rings = []
+        for radius, s3_ring in zip([w.radius for w in self.rings or ()], self.ring_stresses()):
+            rings += [radius, s3_ring]
+        self.rows.append([sim.time, ea, ev, s1, s3, q, err, inertial, cn, lw1, lw3, h, r] + rings)
         if q > self.peak[0]:
             self.peak = (q, len(self.rows) - 1)
 
@@ -598,3 +724,18 @@ class TriaxialDocument:
 
 
 _PLACEHOLDER = Packing(np.zeros((1, 3)), np.ones(1), 1.0, 1.0, None)
+
+
+def document_packing(document: "TriaxialDocument", progress=None) -> Packing:
+    """The specimen of a triaxial config as a ``Packing``: made here when ``[specimen]`` is
+    inline, else read from its file (what ``TriaxialDocument.run`` tests; the viewer runs
+    the tests one by one on it)."""
+    if document.specimen is not None:
+        spec = document.specimen
+        spec.run(progress=None if progress is None else (lambda d, t, m: progress(d, t, f"specimen: {m}")))
+        data = spec.specimen_data(spec.sim)
+        particles, density = spec.config["particles"], spec.config["mix"]["aggregate_density"]
+    else:
+        data = document.specimen_file
+        particles, density = data["header"].get("stone", {}), data["header"]["mix"]["aggregate_density"]
+    return packing_from_specimen(data, stone_material(particles, density, document.overrides))

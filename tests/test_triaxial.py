@@ -72,6 +72,72 @@ def test_one_triaxial_test(dense, tmp_path):
         assert (tmp_path / "run" / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+RINGS = {"confining_pressure": 1e5, "inertial_number": 1e-3, "max_inertial_number": 2e-3, "max_axial_strain": 0.01,
+         "consolidation_tolerance": 0.02}
+
+
+def _ring_columns(table, n):
+    cols = table.columns
+    return (np.array([table.column(f"ring{i}_radius") for i in range(n)]).T,
+            np.array([table.column(f"ring{i}_sigma3") for i in range(n)]).T) if f"ring{n - 1}_radius" in cols else None
+
+
+def test_rings_hold_sigma3_each_follow_the_platens_and_bulge(dense):
+    """Four rings, rough platens: each ring's servo holds σ3 on its own lateral area within
+    2 %; the stack spans the platens (ring i over [z_b + i h/4, z_b + (i + 1) h/4]), so the
+    volumetric strain is 1 − Σ r_i² h / Σ r_i0² h0; no ball leaves the stack; the platens'
+    friction restrains the ends, so the middle rings widen more than the end rings."""
+    # the protocol's default inertial number: a servo's lag grows with the rate the middle
+    # rings must widen at (2.9 % at I = 5e-4 on 120 spheres)
+    test = TriaxialTest({**RINGS, "inertial_number": 2e-4, "max_axial_strain": 0.008, "boundary": "rings",
+                         "rings": 4, "platen_friction": 0.5}, packing=dense)
+    res = test.run()
+    t = res.tables["test"]
+    r, s3 = _ring_columns(t, 4)
+    assert np.abs(s3 / 1e5 - 1.0).max() <= 0.02
+    assert res.summary["confining_error_max"] <= 0.02
+    # the stack spans the specimen, end to end
+    zb, zt = float(test.bottom.position[2]), float(test.top.position[2])
+    for i, ring in enumerate(test.rings):
+        assert ring.position[2] == pytest.approx(zb + i * (zt - zb) / 4, abs=1e-9)
+        assert ring.length == pytest.approx((zt - zb) / 4, abs=1e-9)
+    h = t.column("height")
+    ev = 1.0 - np.sum(r ** 2, axis=1) * h / (np.sum(r[0] ** 2) * h[0])
+    np.testing.assert_allclose(t.column("volumetric_strain"), ev, atol=1e-9)
+    # every ball inside its ring and between the platens
+    pos = test.sim.snapshot(("balls",))["balls"]["position"]
+    # (a ball across a junction may reach the wider ring's radius; the soft linear springs
+    # let the wall overlaps reach 25 µm, an escape would be a radius or more)
+    def ring(z):
+        return np.clip(((z - zb) / ((zt - zb) / 4)).astype(int), 0, 3)
+    reach = np.maximum(r[-1][ring(pos[:, 2] - dense.radius)], r[-1][ring(pos[:, 2] + dense.radius)])
+    rho = np.hypot(pos[:, 0], pos[:, 1])
+    assert np.all(rho + dense.radius <= reach + 0.05 * dense.radius.min())
+    assert np.all((pos[:, 2] > zb) & (pos[:, 2] < zt))
+    grow = r[-1] - r[0]
+    assert grow[1:3].mean() > 1.5 * max(grow[[0, 3]].mean(), 0.0)
+
+
+def test_one_ring_equals_the_cylinder(dense):
+    """A single ring that follows the platens is the rigid cylinder: the deviator curves
+    agree within 2 % of the peak and σ3, εv within rounding of the chaotic packing
+    (the two runs list their wall contacts at different steps, so they are not bitwise
+    equal)."""
+    out = {}
+    for boundary in ("cylinder", "rings"):
+        test = TriaxialTest({**RINGS, "max_axial_strain": 0.005, "boundary": boundary, "rings": 1}, packing=dense)
+        test.run()
+        out[boundary] = test.table()
+    a, b = out["cylinder"], out["rings"]
+    n = min(len(a.rows), len(b.rows))
+    q_peak = a.column("deviator").max()
+    assert len(a.rows) == len(b.rows)
+    np.testing.assert_allclose(b.column("axial_strain")[:n], a.column("axial_strain")[:n], atol=2e-4)
+    np.testing.assert_allclose(b.column("deviator")[:n], a.column("deviator")[:n], atol=0.02 * q_peak)
+    np.testing.assert_allclose(b.column("sigma3")[:n], a.column("sigma3")[:n], rtol=0.01)
+    np.testing.assert_allclose(b.column("volumetric_strain")[:n], a.column("volumetric_strain")[:n], atol=2e-4)
+
+
 @pytest.mark.slow   # six tests, about 6 min on two cores; test_one_triaxial_test covers one by default
 def test_cohesionless_series_has_no_cohesion_and_friction_raises_phi(dense):
     out = {}
@@ -91,6 +157,8 @@ def test_cohesionless_series_has_no_cohesion_and_friction_raises_phi(dense):
     ({"post_peak_drop": 0.0}, "triaxial.post_peak_drop"),
     ({"servo_gain": 2.5}, "triaxial.servo_gain"),
     ({"strain": 0.1}, "triaxial.strain"),
+    ({"boundary": "membrane"}, "triaxial.boundary"),
+    ({"rings": 0}, "triaxial.rings"),
 ])
 def test_bad_test_keys_are_named(cfg, key):
     with pytest.raises(ConfigError) as err:
