@@ -3,6 +3,9 @@
   mastic view                      the built-in demo (2000 spheres poured into a cylinder);
                                    the run starts when the first browser opens the page
   mastic view SCENE.toml           a scene file
+  mastic view triaxial [CONFIG]    the virtual triaxial test of a `mastic run triaxial` config
+                                   (default: the embedded one), test after test, with σ1 − σ3
+                                   and σ3 against εa live in the plot panel
   mastic view --play RUN.viser     play a recording back (viser's static client)
 
 The viewer binds to 127.0.0.1 unless ``--host`` says otherwise (with a warning) and prints
@@ -25,7 +28,8 @@ PRIORITIES = {"idle": 20, "low": 10, "normal": 0}
 
 
 def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    p.add_argument("scene", nargs="?", help="scene file (TOML); default: the built-in demo")
+    p.add_argument("scene", nargs="?", help="scene file (TOML), or triaxial; default: the built-in demo")
+    p.add_argument("config", nargs="?", help="with triaxial: its config (TOML; default: the embedded one)")
     p.add_argument("--demo", action="store_true", help="run the built-in demo (the default without SCENE)")
     p.add_argument("--balls", type=int, default=2000, help="demo: number of spheres (default 2000)")
     p.add_argument("--duration", type=float, default=None, help="simulated time in s (demo default 0.5)")
@@ -59,6 +63,12 @@ def add_subcommand(subparsers) -> argparse.ArgumentParser:
 
 def _protocol(args):
     from .protocol import DemoProtocol, SceneFileProtocol
+    if args.scene == "triaxial" and not args.demo and not os.path.isfile(args.scene):
+        from .triaxial import TriaxialProtocol
+        return TriaxialProtocol(args.config), "triaxial"
+    if args.config is not None:
+        from dem.errors import ConfigError
+        raise ConfigError("config", args.config, "only `mastic view triaxial CONFIG` takes a second argument")
     if args.scene and not args.demo:
         proto = SceneFileProtocol(args.scene)
         if args.duration is not None:
@@ -102,7 +112,9 @@ def run(args) -> int:
     from .protocol import sources
     from .session import RunSession
     proto, name = _protocol(args)
-    srcs = sources(args.scene if not args.demo else None)
+    srcs = sources(args.scene if not args.demo and name != "triaxial" else None)
+    if name == "triaxial":
+        srcs["triaxial"] = lambda: proto
     opts = DisplayOptions(color_by=args.color_by)
     if args.headless_steps is not None:
         return _headless(args, proto, name, srcs, opts)

@@ -369,9 +369,12 @@ def compose(info: SceneInfo, snap: Snapshot, opt: DisplayOptions) -> Frame:
         for g, w in enumerate(info.walls):
             off = snap.wall_offset[g] if g < len(snap.wall_offset) else np.zeros(3)
             radii = getattr(snap, "wall_radius", None)
+            lengths = getattr(snap, "wall_length", None)
             if radii is not None and g < len(radii):
-                # drawn at its radius now (a servo-driven cylinder); kept until it changes
-                w = info.walls[g] = w.at_radius(float(radii[g]))
+                # drawn at its radius (a servo-driven cylinder) and length (a ring following
+                # the platens) now; kept until they change
+                length = float(lengths[g]) if lengths is not None and g < len(lengths) else None
+                w = info.walls[g] = w.at_radius(float(radii[g]), length)
             faces = w.faces
             if opt.section:
                 n, o = opt.plane(info)

@@ -84,6 +84,10 @@ class Protocol(base.Protocol):
         """Plot title → history columns (the default groups every recorder)."""
         return default_curves(list(sim.history.columns))
 
+    def curve_axes(self, sim) -> dict[str, str]:
+        """Plot title → the history column on its x axis (default: time)."""
+        return {}
+
     def extras(self, sim) -> dict:
         """Clump templates/state and bonds for the viewer (see ``snapshot`` module)."""
         return read_extras(sim)

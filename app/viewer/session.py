@@ -336,19 +336,24 @@ class RunSession:
         self._notify()
         self.sim = None
         sim = self.protocol.build()
-        self.sim = sim
         self.dirty = False
-        self._capture = Capturer(sim, self.protocol.extras)
+        self._open(sim)
         self._steps_per_second = None
         self._run_seconds = 0.0
         self._run_steps = 0
         self.rate_measured = float("nan")
+        self._enter("ready")
+
+    def _open(self, sim) -> None:
+        """Show ``sim``: its scene to the viewers, snapshots from it from now on."""
+        self.sim = sim
+        self._capture = Capturer(sim, self.protocol.extras)
         info = scene_info(sim, title=self.protocol.describe(), curves=self.protocol.curves(sim),
-                          total_steps=self.protocol.remaining_steps(sim), extras=self.protocol.extras(sim))
+                          total_steps=self.protocol.remaining_steps(sim), extras=self.protocol.extras(sim),
+                          curve_x=self.protocol.curve_axes(sim))
         for v in self.viewers:
             v.open(info)
         self.message = self.protocol.describe()
-        self._enter("ready")
 
     def _finished(self) -> bool:
         left = self.protocol.remaining_steps(self.sim)
@@ -385,6 +390,12 @@ class RunSession:
         self.protocol.advance(sim, n, callback=self._tick, callback_every=every)
         dt = self._clock() - t0
         done = sim.step_count - start_step
+        nxt = getattr(self.protocol, "sim", None)
+        if nxt is not None and nxt is not sim:
+            # the protocol went on in a simulation of its own (the next test of a series):
+            # the last snapshot of this one, then the viewers switch to the new scene
+            self._publish()
+            self._open(nxt)
         if done > 0 and dt > 0:
             self._run_seconds += dt
             self._run_steps += done

@@ -34,16 +34,24 @@ class WallInfo:
     vertices: np.ndarray
     faces: np.ndarray
     radius: float | None = None      # a radial wall's radius the vertices are drawn at (m)
-    redraw: object = None            # radius (m) → (vertices, faces) at time zero, radial walls
+    redraw: object = None            # (radius m, length m or None) → (vertices, faces) at time zero, radial walls
+    length: float | None = None      # a finite cylinder's length the vertices are drawn at (m)
 
-    def at_radius(self, radius: float) -> "WallInfo":
-        """This wall drawn at ``radius`` (m): a servo or a radial velocity moves a cylinder's
-        radius, which the viewer shows (the drawing is cached until the radius changes)."""
-        if self.redraw is None or radius is None or not np.isfinite(radius) or radius == self.radius:
+    def at_radius(self, radius: float, length: float | None = None) -> "WallInfo":
+        """This wall drawn at ``radius`` (m) and, for a finite cylinder, ``length`` (m): a
+        servo or a radial velocity moves a cylinder's radius, a length rate its far end (a
+        triaxial test's rings), which the viewer shows (the drawing is cached until they
+        change)."""
+        if self.redraw is None or radius is None or not np.isfinite(radius):
             return self
-        v, f = self.redraw(radius)
+        if length is not None and not np.isfinite(length):
+            length = None
+        if radius == self.radius and (length is None or length == self.length):
+            return self
+        length = self.length if length is None else length
+        v, f = self.redraw(radius, length)
         return WallInfo(self.name, self.kind, self.local, np.asarray(v, float), np.asarray(f, np.uint32), radius,
-                        self.redraw)
+                        self.redraw, length)
 
 
 @dataclass
@@ -68,6 +76,7 @@ class SceneInfo:
     clump_templates: list[ClumpTemplateInfo] = field(default_factory=list)
     history_columns: list[str] = field(default_factory=list)
     curves: dict[str, list[str]] = field(default_factory=dict)
+    curve_x: dict[str, str] = field(default_factory=dict)   # plot title → its x column (default: time)
     title: str = ""
     total_steps: int | None = None
 
@@ -109,6 +118,7 @@ class Snapshot:
     contacts: Mapping
     wall_offset: np.ndarray
     wall_radius: np.ndarray | None = None    # per wall, a radial wall's radius now (m; nan: none)
+    wall_length: np.ndarray | None = None    # per wall, a finite radial wall's length now (m; nan: none)
     clumps: ClumpState | None = None
     bonds: BondState | None = None
     history_rows: list = field(default_factory=list)
@@ -127,6 +137,17 @@ class Snapshot:
 def _wall_radii(sim) -> np.ndarray:
     """Radius of every radial wall now (m), nan for the others."""
     return np.array([h.radius if h._kind.radial else np.nan for h in sim.walls], float)
+
+
+def _wall_lengths(sim) -> np.ndarray:
+    """Length of every finite radial wall now (m; a ring that follows the platens), nan for
+    the others."""
+    out = np.full(len(sim.walls), np.nan)
+    for g, h in enumerate(sim.walls):
+        if h._kind.radial:
+            length = h.length
+            out[g] = length if np.isfinite(length) and length < 1e30 else np.nan
+    return out
 
 
 def _kinds(model) -> list:
@@ -154,11 +175,16 @@ def wall_meshes(model) -> list[WallInfo]:
     for g, (kind, k) in enumerate(zip(w.kinds, w.local_index)):
         wk, table = registry.get(kind), w.tables[kind]
         v, f = wk.surface(table, k, lo, hi)
-        radius = redraw = None
+        radius = redraw = length = None
         if wk.radial:
             radius = float(table[wk.radius_key][k])
-            redraw = (lambda r, wk=wk, table=table, k=k: wk.surface(table, k, lo, hi, radius=r))
-        out.append(WallInfo(w.names[g], kind, int(k), np.asarray(v, float), np.asarray(f, np.uint32), radius, redraw))
+            if "cyl_length" in table and np.isfinite(table["cyl_length"][k]):
+                length = float(table["cyl_length"][k])
+
+            def redraw(r, L=None, wk=wk, table=table, k=k):
+                return wk.surface(table, k, lo, hi, radius=r, **({} if L is None else {"length": L}))
+        out.append(WallInfo(w.names[g], kind, int(k), np.asarray(v, float), np.asarray(f, np.uint32), radius, redraw,
+                            length))
     return out
 
 
@@ -185,7 +211,7 @@ def default_curves(columns: list[str]) -> dict[str, list[str]]:
 
 
 def scene_info(sim, title: str = "", curves: dict | None = None, total_steps: int | None = None,
-               extras: dict | None = None) -> SceneInfo:
+               extras: dict | None = None, curve_x: dict | None = None) -> SceneInfo:
     """Static description of ``sim`` (call on the Taichi thread)."""
     m = sim.model
     b = sim.snapshot(("balls",))["balls"]
@@ -202,7 +228,8 @@ def scene_info(sim, title: str = "", curves: dict | None = None, total_steps: in
                      position0=np.asarray(b["position"], float).copy(), lo=np.asarray(lo, float),
                      hi=np.asarray(hi, float), walls=wall_meshes(m), regions=dict(sim.regions),
                      clump_templates=templates, history_columns=cols,
-                     curves=curves if curves is not None else default_curves(cols), title=title,
+                     curves=curves if curves is not None else default_curves(cols), curve_x=dict(curve_x or {}),
+                     title=title,
                      total_steps=total_steps)
 
 
@@ -263,7 +290,7 @@ class Capturer:
         snap = Snapshot(step=int(sim.step_count), time=float(sim.time), dt=float(sim.dt),
                         position=np.array(b["position"], float), velocity=np.array(b["velocity"], float),
                         contacts=contacts, wall_offset=got["walls"]["position"] - self.refs0,
-                        wall_radius=self._radii(sim),
+                        wall_radius=self._radii(sim), wall_length=_wall_lengths(sim) if self.radial else None,
                         clumps=extras.get("clumps"), bonds=extras.get("bonds"), history_rows=new, state=state,
                         message=message, done=done, total=total, rate=rate)
         took = _time.perf_counter() - t0

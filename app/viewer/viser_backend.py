@@ -422,8 +422,9 @@ class ViserViewer(Viewer):
                 self._remove(name)
                 self._wall_faces.pop(name, None)
                 continue
-            # its faces (a section plane hides some) and first vertex (a cylinder's radius moves it)
-            key = (hash(w.faces.tobytes()), w.vertices[:1].tobytes())
+            # its faces (a section plane hides some) and vertices (a cylinder's radius and a
+            # ring's length move them)
+            key = (hash(w.faces.tobytes()), hash(w.vertices.tobytes()))
             h = self._handles.get(name)
             if h is None or self._wall_faces.get(name) != key:
                 color, opacity = WALL_STYLE.get(w.kind, WALL_STYLE["mesh"])
@@ -467,7 +468,8 @@ class ViserViewer(Viewer):
         x = np.zeros(1)
         with self._plot_folder:
             for title, cols in info.curves.items():
-                series = [{"label": "t (s)"}] + [{"label": c.split(":", 1)[-1] if len(cols) > 1 else c,
+                xcol = info.curve_x.get(title)
+                series = [{"label": xcol.split(":", 1)[-1] if xcol else "t (s)"}] + [{"label": c.split(":", 1)[-1] if len(cols) > 1 else c,
                                                    "stroke": _PALETTE[k % len(_PALETTE)], "width": 1.5}
                                                   for k, c in enumerate(cols)]
                 self._plots[title] = self.server.gui.add_uplot(
@@ -485,12 +487,13 @@ class ViserViewer(Viewer):
         if len(arr) == 0:
             return
         cols = self.history.columns
-        t = arr[:, cols.index("time")]
         stride = max(1, len(arr) // 2000)
         for title, names in self.info.curves.items():
             h = self._plots.get(title)
             if h is None:
                 continue
+            xcol = self.info.curve_x.get(title, "time")
+            t = arr[:, cols.index(xcol if xcol in cols else "time")]
             ys = [arr[::stride, cols.index(c)] for c in names if c in cols]
             if ys:
                 h.data = tuple([t[::stride]] + ys)
