@@ -3,6 +3,7 @@
   mastic demo [--out DIR]            pour spheres into a cylinder, print the bed's porosity
   mastic run SCENE.toml --out DIR    run a scene file into a run directory
   mastic run triaxial [CONFIG] --out DIR   the virtual triaxial test series: c and φ
+  mastic run penetration [CONFIG] --out DIR   the uniaxial penetration test: P, Rτ, failure mode
   mastic shape ...                   aggregate shape utility (params, make, fill)
   mastic bench throughput ...        engine benchmarks (figures and JSON, not tests)
   mastic view [SCENE] [--demo]       live browser viewer (viser), prints its local address
@@ -50,6 +51,12 @@ def _run_protocol(args) -> int:
               + f", φ = {s['friction_angle_deg']:.1f}°"
               + (f" ± {s['friction_angle_se_deg']:.1f}°" if s.get("friction_angle_se_deg") is not None else "")
               + f" (R² = {s['r2']:.3f}) -> {os.path.abspath(args.out)}")
+    elif args.scene == "penetration":
+        for t in s.get("tests", [s]):
+            print(f"D = {1e3 * t['indenter_diameter']:.4g} mm: P = {t['peak_load'] / 1e3:.4g} kN, "
+                  f"Rτ = {t['penetration_strength'] / 1e6:.4g} MPa"
+                  + (f", bonds broken in shear {100 * t['shear_share']:.0f} %" if "shear_share" in t else ""))
+        print(f"-> {os.path.abspath(args.out)}")
     return 0
 
 
@@ -90,14 +97,14 @@ def _scene_reference() -> str:
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="mastic", description="Mastic: DEM virtual laboratory for asphalt mixtures")
     sub = p.add_subparsers(dest="command", required=True)
-    r = sub.add_parser("run", help="run a scene file or a virtual test (triaxial)",
+    r = sub.add_parser("run", help="run a scene file or a virtual test (triaxial, penetration)",
                        formatter_class=argparse.RawDescriptionHelpFormatter,
                        description="Run a TOML scene file and write a run directory (config.toml, "
                                    "history.csv, result.json, checkpoint.npz, status.json); or run a virtual "
-                                   "test: `mastic run triaxial [CONFIG.toml] --out DIR` (without CONFIG, a small "
+                                   "test: `mastic run triaxial|penetration [CONFIG.toml] --out DIR` (without CONFIG, a small "
                                    "embedded default).",
                        epilog=_scene_reference)
-    r.add_argument("scene", help="scene file (TOML), or a virtual test: triaxial")
+    r.add_argument("scene", help="scene file (TOML), or a virtual test: triaxial, penetration")
     r.add_argument("config", nargs="?", help="the virtual test's config (TOML; default: its embedded one)")
     r.add_argument("--out", required=True, help="run directory to write")
     r.add_argument("--resume", help="checkpoint.npz of an earlier run of the same scene to continue from")

@@ -12,6 +12,7 @@ import sys
 #: protocol name → (module, document class, name of the embedded default config text)
 PROTOCOLS = {
     "triaxial": ("protocols.triaxial", "TriaxialDocument", "DEFAULT_CONFIG"),
+    "penetration": ("protocols.penetration", "PenetrationDocument", "DEFAULT_CONFIG"),
 }
 
 
