@@ -50,7 +50,7 @@ import numpy as np
 from dem.errors import ConfigError
 
 from .base import Key, Protocol, ProtocolResult, StopCriterion, Table
-from .triaxial import Packing
+from .triaxial import Packing, SpecimenDocument
 
 __all__ = ["PenetrationTest", "PenetrationSeries", "PenetrationDocument", "TEST_KEYS", "SERIES_KEYS",
            "DEFAULT_CONFIG", "penetration_strength", "flat_punch_stiffness", "elastic_constants",
@@ -662,7 +662,7 @@ max_penetration = 0.003               # m
 """
 
 
-class PenetrationDocument:
+class PenetrationDocument(SpecimenDocument):
     """A whole `mastic run penetration` config: ``[specimen]`` (``file = "specimen.npz"``, or
     the sections of `mastic specimen make` inline, as ``TriaxialDocument`` takes them),
     ``[penetration]`` (``SERIES_KEYS``), ``[materials.aggregate]`` (the stones' overrides) and
@@ -671,24 +671,11 @@ class PenetrationDocument:
     already has bonds is used as it is, and [bonds] with it is an error). Validated on
     construction, before Taichi starts."""
 
-    TABLES = ("specimen", "penetration", "materials", "bonds")
+    test = "penetration"
 
     def __init__(self, doc: dict, base_dir: str | None = None):
-        import os
         from dem.bondlaws import make_law
-        from dem.scenefile import validate_table
-        from protocols.specimen import Specimen, load_specimen
-        from protocols.triaxial import _aggregate_keys
-        for k in doc:
-            if k not in self.TABLES:
-                raise ConfigError(k, "…", "unknown table; allowed: [specimen], [penetration], [materials.aggregate], "
-                                  "[bonds]")
-        mats = doc.get("materials", {})
-        if not isinstance(mats, dict) or any(k != "aggregate" for k in mats):
-            raise ConfigError("materials", list(mats) if isinstance(mats, dict) else mats,
-                              "allowed: [materials.aggregate]")
-        self.overrides = dict(mats.get("aggregate", {}))
-        validate_table(_aggregate_keys(), self.overrides, "materials.aggregate")
+        spec = self.read_specimen(doc, ("specimen", "penetration", "materials", "bonds"), base_dir)
         bonds = doc.get("bonds")
         self.bonds = None
         if bonds is not None:
@@ -702,30 +689,13 @@ class PenetrationDocument:
                 raise ConfigError("bonds.gap", gap, "required: a finite surface gap ≥ 0 (m) within which stones bond")
             make_law(kind, "bonds", **bonds)
             self.bonds = {"kind": kind, "gap": float(gap), **bonds}
-        spec = doc.get("specimen")
-        if not isinstance(spec, dict):
-            raise ConfigError("specimen", spec, 'a penetration test needs [specimen] (file = "specimen.npz", or its '
-                              "sections inline as in `mastic specimen make`)")
-        self.specimen_file, self.specimen = None, None
-        if "file" in spec:
-            if len(spec) > 1:
-                raise ConfigError("specimen.file", spec["file"], "give either file or the specimen's sections, not both")
-            path = spec["file"]
-            if base_dir and not os.path.isabs(path):
-                path = os.path.join(base_dir, path)
-            self.specimen_file = load_specimen(path)
-            diameter = float(self.specimen_file["header"]["mould"].get("diameter", math.inf))
-        else:
-            self.specimen = Specimen(spec)
-            mould = self.specimen.plan["mould"]
-            diameter = mould.diameter if mould.shape == "cylinder" else math.inf
         self.series_config = PenetrationSeries(doc.get("penetration", {}), packing=_PLACEHOLDER).config
+        diameter = self.mould_diameter()
+        listed = bool(self.series_config["indenter_diameters"])
         for d in self.series_config["indenter_diameters"] or [self.series_config["indenter_diameter"]]:
             if d >= diameter:
-                key = "penetration.indenter_diameters" if self.series_config["indenter_diameters"] else \
-                    "penetration.indenter_diameter"
-                raise ConfigError(key, d, f"the indenter must be narrower than the specimen's mould "
-                                  f"(diameter {diameter:g} m)")
+                raise ConfigError("penetration.indenter_diameters" if listed else "penetration.indenter_diameter", d,
+                                  f"the indenter must be narrower than the specimen's mould (diameter {diameter:g} m)")
         self.config = {"specimen": spec, "penetration": self.series_config,
                        "materials": {"aggregate": self.overrides}}
         if self.bonds is not None:
@@ -747,25 +717,12 @@ class PenetrationDocument:
         return dataclasses.replace(pk, bonds=dict(self.bonds))
 
     def run(self, progress=None) -> ProtocolResult:
-        from protocols.triaxial import stone_material
-        files = {}
-        if self.specimen is not None:
-            res = self.specimen.run(progress=None if progress is None else
-                                    (lambda d, t, m: progress(d, t, f"specimen: {m}")))
-            data = self.specimen.specimen_data(self.specimen.sim)
-            particles, density = self.specimen.config["particles"], self.specimen.config["mix"]["aggregate_density"]
-            spec_fig = res.summary
-            from protocols.specimen import write_specimen
-            files["specimen.npz"] = lambda path, data=data: write_specimen(path, data)
-        else:
-            data = self.specimen_file
-            h = data["header"]
-            particles, density = h.get("stone", {}), h["mix"]["aggregate_density"]
-            spec_fig = {k: h["volumetrics"].get(k) for k in ("coarse_volume_fraction", "air_voids_percent")}
-        material = stone_material(particles, density, self.overrides)
+        """Make the specimen (inline) or take the file's, run the tests; the result carries
+        the specimen's figures and, when made here, its specimen.npz."""
+        data, material, spec_fig, files = self.make_specimen(progress)
         series = PenetrationSeries(self.series_config, packing=self.packing(data, material))
         out = series.run(progress=progress)
-        out.summary["specimen"] = {k: v for k, v in spec_fig.items() if isinstance(v, (int, float, str))}
+        out.summary["specimen"] = spec_fig
         out.document = self.config
         out.files.update(files)
         return out

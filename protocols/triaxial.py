@@ -534,28 +534,33 @@ def packing_from_specimen(data: dict, material) -> Packing:
                    0.5 * float(m["diameter"]), float(m["height"]), material)
 
 
-class TriaxialDocument:
-    """A whole `mastic run triaxial` config: ``[specimen]`` (``file = "specimen.npz"``, or the
-    sections of `mastic specimen make` inline), ``[triaxial]`` (``SERIES_KEYS``) and
-    ``[materials.aggregate]`` (``AGGREGATE_KEYS``). Validated on construction, before Taichi
-    starts; ``run(progress)`` makes the specimen if needed and runs the series."""
+class SpecimenDocument:
+    """What the config documents of the tests on a specimen share: ``[specimen]``
+    (``file = "specimen.npz"``, or the sections of `mastic specimen make` inline) and
+    ``[materials.aggregate]`` (``AGGREGATE_KEYS``), validated by ``read_specimen`` before
+    Taichi starts; ``make_specimen(progress)`` makes or loads it."""
 
-    def __init__(self, doc: dict, base_dir: str | None = None):
+    test = "test"                    # the test's name, in messages
+
+    def read_specimen(self, doc: dict, tables: tuple, base_dir: str | None) -> dict:
+        """Check the document's tables (``tables`` allowed), ``[materials.aggregate]`` and
+        ``[specimen]``; returns the ``[specimen]`` table."""
         import os
+        from dem.scenefile import validate_table
         from protocols.specimen import Specimen, load_specimen
         for k in doc:
-            if k not in ("specimen", "triaxial", "materials"):
-                raise ConfigError(k, "…", "unknown table; allowed: [specimen], [triaxial], [materials.aggregate]")
+            if k not in tables:
+                raise ConfigError(k, "…", "unknown table; allowed: " + ", ".join(
+                    "[materials.aggregate]" if t == "materials" else f"[{t}]" for t in tables))
         mats = doc.get("materials", {})
         if not isinstance(mats, dict) or any(k != "aggregate" for k in mats):
             raise ConfigError("materials", list(mats) if isinstance(mats, dict) else mats,
                               "allowed: [materials.aggregate]")
         self.overrides = dict(mats.get("aggregate", {}))
-        from dem.scenefile import validate_table
         validate_table(_aggregate_keys(), self.overrides, "materials.aggregate")
         spec = doc.get("specimen")
         if not isinstance(spec, dict):
-            raise ConfigError("specimen", spec, 'a triaxial test needs [specimen] (file = "specimen.npz", or its '
+            raise ConfigError("specimen", spec, f'a {self.test} test needs [specimen] (file = "specimen.npz", or its '
                               "sections inline as in `mastic specimen make`)")
         self.specimen_file, self.specimen = None, None
         if "file" in spec:
@@ -567,13 +572,19 @@ class TriaxialDocument:
             self.specimen_file = load_specimen(path)
         else:
             self.specimen = Specimen(spec)
-        # the series' keys, checked now with a placeholder specimen
-        self.series_config = TriaxialSeries(doc.get("triaxial", {}), packing=_PLACEHOLDER).config
-        self.config = {"specimen": spec, "triaxial": self.series_config, "materials": {"aggregate": self.overrides}}
+        return spec
 
-    def run(self, progress=None) -> ProtocolResult:
-        """Make the specimen (inline) or take the file's, run the series; the result carries
-        the specimen's figures and, when made here, its specimen.npz."""
+    def mould_diameter(self) -> float:
+        """The specimen's mould diameter (m; inf for a prism)."""
+        if self.specimen_file is not None:
+            return float(self.specimen_file["header"]["mould"].get("diameter", math.inf))
+        mould = self.specimen.plan["mould"]
+        return mould.diameter if mould.shape == "cylinder" else math.inf
+
+    def make_specimen(self, progress=None) -> tuple[dict, object, dict, dict]:
+        """Make the specimen (inline) or take the file's: its data (``load_specimen``'s dict),
+        the stones' material, its figures for the summary and the files to write with the
+        result (specimen.npz when made here)."""
         files = {}
         if self.specimen is not None:
             res = self.specimen.run(progress=None if progress is None else
@@ -588,10 +599,31 @@ class TriaxialDocument:
             h = data["header"]
             particles, density = h.get("stone", {}), h["mix"]["aggregate_density"]
             spec_fig = {k: h["volumetrics"].get(k) for k in ("coarse_volume_fraction", "air_voids_percent")}
-        material = stone_material(particles, density, self.overrides)
+        figures = {k: v for k, v in spec_fig.items() if isinstance(v, (int, float, str))}
+        return data, stone_material(particles, density, self.overrides), figures, files
+
+
+class TriaxialDocument(SpecimenDocument):
+    """A whole `mastic run triaxial` config: ``[specimen]`` (``file = "specimen.npz"``, or the
+    sections of `mastic specimen make` inline), ``[triaxial]`` (``SERIES_KEYS``) and
+    ``[materials.aggregate]`` (``AGGREGATE_KEYS``). Validated on construction, before Taichi
+    starts; ``run(progress)`` makes the specimen if needed and runs the series."""
+
+    test = "triaxial"
+
+    def __init__(self, doc: dict, base_dir: str | None = None):
+        spec = self.read_specimen(doc, ("specimen", "triaxial", "materials"), base_dir)
+        # the series' keys, checked now with a placeholder specimen
+        self.series_config = TriaxialSeries(doc.get("triaxial", {}), packing=_PLACEHOLDER).config
+        self.config = {"specimen": spec, "triaxial": self.series_config, "materials": {"aggregate": self.overrides}}
+
+    def run(self, progress=None) -> ProtocolResult:
+        """Make the specimen (inline) or take the file's, run the series; the result carries
+        the specimen's figures and, when made here, its specimen.npz."""
+        data, material, spec_fig, files = self.make_specimen(progress)
         series = TriaxialSeries(self.series_config, packing=packing_from_specimen(data, material))
         out = series.run(progress=progress)
-        out.summary["specimen"] = {k: v for k, v in spec_fig.items() if isinstance(v, (int, float, str))}
+        out.summary["specimen"] = spec_fig
         out.document = self.config
         out.files.update(files)
         return out

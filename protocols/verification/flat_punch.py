@@ -44,7 +44,8 @@ def bonded_packing(count: int, seed: int = 1):
     mean_r3 = (1 + 1.25) * (1 + 1.25 ** 2) / 4       # ⟨r³⟩ / r0³ for radii uniform in [r0, 1.25 r0]
     r0 = (SOLID / (count * 4.0 / 3.0 * math.pi * mean_r3)) ** (1.0 / 3.0)
     loose = Packing.cloud(count, r0, 1.25 * r0, MOULD_RADIUS, MOULD_HEIGHT, STONE, seed=seed)
-    dense = loose.compacted(1e5, friction=0.0, servo_max_speed=0.5, safety=0.5, consolidation_tolerance=0.02)
+    dense = loose.compacted(1e5, friction=0.0, servo_max_speed=0.5, safety=0.5, consolidation_tolerance=0.02,
+                            equilibrium_ratio=0.05, max_consolidation_steps=150_000)
     gap = 0.1 * r0
     for _ in range(3):
         keep = _bond_counts(dense, gap) >= 3
