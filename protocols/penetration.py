@@ -25,8 +25,9 @@ It runs in two stages:
 Figures: peak load P (N), penetration strength Rτ = fτ·P/A (Pa; A = πa², fτ the geometry
 coefficient ``coefficient``), the initial stiffness (the least-squares slope of P(δ) between
 10 % and 40 % of the peak, N/m) and the failure mode: the bonds broken in tension and in
-shear, where they broke (radial bins in r/R, height bins in z/h; zones under the indenter
-r ≤ a, a ring a < r ≤ (a + R)/2 and the sides beyond).
+shear, where they broke (radial bins in r/R, height bins in z/h; zones: the 45° cone under
+the face, r ≤ a − depth, the rest of the column under the indenter r ≤ a, a ring
+a < r ≤ (a + R)/2 and the sides beyond).
 
 Quasi-static control: the inertial number I = (v/D) d50 √(ρ/p) (D the indenter diameter, p the
 indenter pressure P/A, at least ``reference_pressure``) is recorded; by default v is the speed
@@ -365,7 +366,10 @@ class PenetrationTest(Protocol):
                              int(m.sum()), int(np.count_nonzero(m & (st == 1))), int(np.count_nonzero(m & (st == 2)))])
         table = Table(["r_min", "r_max", "z_min", "z_max", "bonds", "broken_tension", "broken_shear"], rows)
         a = self.indenter_radius
-        zones = {"under_indenter": r <= a, "ring": (r > a) & (r <= 0.5 * (a + self.R)), "sides": r > 0.5 * (a + self.R)}
+        depth = self.h - z
+        cone = r <= a - depth                    # the 45° cone under the face (the dead zone of a punch)
+        zones = {"cone": cone, "under_indenter": (r <= a) & ~cone, "ring": (r > a) & (r <= 0.5 * (a + self.R)),
+                 "sides": r > 0.5 * (a + self.R)}
         n = int(st.size)
         bt, bs = int(np.count_nonzero(st == 1)), int(np.count_nonzero(st == 2))
         broken = bt + bs
@@ -465,7 +469,8 @@ def _study_plot(summaries: list[dict]):
         ax2 = ax.twinx()
         ax2.plot(d, [100 * s["shear_share"] for s in summaries], "s--", color="tab:red",
                  label="bonds broken in shear")
-        ax2.plot(d, [100 * s["zones"]["under_indenter"]["broken_share"] for s in summaries], "^:",
+        ax2.plot(d, [100 * (s["zones"]["cone"]["broken_share"] + s["zones"]["under_indenter"]["broken_share"])
+                     for s in summaries], "^:",
                  color="tab:green", label="broken under the indenter")
         ax2.set_ylabel("share of broken bonds (%)")
         ax2.set_ylim(0, 100)

@@ -1,16 +1,18 @@
 """The flat-punch check of the penetration test: an elastic bonded packing's initial
 penetration stiffness against the rigid flat punch solution on its own measured E and ν.
 
-``punch_check(count)`` makes a packing of ``count`` spheres (radii uniform in [r0, 1.25 r0],
-r0 chosen so that every count fills the same Ø≈44 × 37 mm specimen), compacted
+``punch_check(count)`` makes a packing of ``count`` spheres (radii uniform in [r0, 1.5 r0],
+r0 = 2 mm (500/count)^⅓, so that every count fills the same Ø≈32 × 74 mm specimen), compacted
 frictionless to 0.1 MPa (``Packing.compacted``); bonds every pair within a gap of 0.1 r0 by
 unbreakable parallel bonds (k̄n A = 2 kn, in parallel with the linear contacts), removes the
 particles held by fewer than three bonds (rattlers, which a punch would only push about);
 measures E and ν in a small-strain unconfined compression (``elastic_constants``), and
-presses a Ø14 mm punch into it at an inertial number below 1e-3. The continuum answer is
+presses a Ø12 mm punch into it at an inertial number below 1e-3. The continuum answer is
 K = 2aE/(1 − ν²) (Boussinesq; Sneddon 1965) times the leading-order stiffening of the rigid
-base at depth h (``layer_factor``: 1.2 here); the free side (a/R ≈ 0.3) softens it by an
-amount not corrected for.
+base at depth h (``layer_factor``: 1.07 here, a/h ≈ 0.08); the free side (a/R ≈ 0.38)
+softens it by an amount not corrected for. The DEM adds an interface the continuum lacks:
+the punch touches n particles through n contact springs kn in series with the packing, so
+``stiffness_with_contact_springs`` = 1/(1/K + 1/(n kn)) is given beside K.
 """
 from __future__ import annotations
 
@@ -24,9 +26,8 @@ from dem.materials import Material
 
 STONE = Material(name="stone", model="linear", density=2700.0, normal_stiffness=1e6, shear_stiffness=5e5,
                  friction=0.5, restitution=0.5)
-MOULD_RADIUS, MOULD_HEIGHT = 0.035, 0.06       # m: the loose cloud's mould
-SOLID = 3.5e-5                                  # m³: the spheres' volume, whatever their count
-PUNCH_DIAMETER = 0.014                          # m
+MOULD_RADIUS, MOULD_HEIGHT = 0.025, 0.08       # m: the loose cloud's mould
+PUNCH_DIAMETER = 0.012                          # m
 
 
 def _bond_counts(pk, gap: float) -> np.ndarray:
@@ -41,11 +42,9 @@ def _bond_counts(pk, gap: float) -> np.ndarray:
 def bonded_packing(count: int, seed: int = 1):
     """The elastic specimen of ``count`` spheres (see the module doc) and its r0 (m)."""
     from protocols.triaxial import Packing
-    mean_r3 = (1 + 1.25) * (1 + 1.25 ** 2) / 4       # ⟨r³⟩ / r0³ for radii uniform in [r0, 1.25 r0]
-    r0 = (SOLID / (count * 4.0 / 3.0 * math.pi * mean_r3)) ** (1.0 / 3.0)
-    loose = Packing.cloud(count, r0, 1.25 * r0, MOULD_RADIUS, MOULD_HEIGHT, STONE, seed=seed)
-    dense = loose.compacted(1e5, friction=0.0, servo_max_speed=0.5, safety=0.5, consolidation_tolerance=0.02,
-                            equilibrium_ratio=0.05, max_consolidation_steps=150_000)
+    r0 = 0.002 * (500.0 / count) ** (1.0 / 3.0)
+    loose = Packing.cloud(count, r0, 1.5 * r0, MOULD_RADIUS, MOULD_HEIGHT, STONE, seed=seed)
+    dense = loose.compacted(1e5, friction=0.0, servo_max_speed=0.5, safety=0.5, consolidation_tolerance=0.02)
     gap = 0.1 * r0
     for _ in range(3):
         keep = _bond_counts(dense, gap) >= 3
@@ -56,7 +55,7 @@ def bonded_packing(count: int, seed: int = 1):
     return dataclasses.replace(dense, bonds=bonds), r0
 
 
-def punch_check(count: int, seed: int = 1, speed: float = 0.01, travel: float = 1.0e-4) -> dict:
+def punch_check(count: int, seed: int = 1, speed: float = 0.01, travel: float = 2.0e-4) -> dict:
     """Run the check (see the module doc); returns the figures (SI) and wall times (s)."""
     from protocols.penetration import (PenetrationTest, _specimen_geometry, elastic_constants,
                                        flat_punch_stiffness, layer_factor)
@@ -66,7 +65,8 @@ def punch_check(count: int, seed: int = 1, speed: float = 0.01, travel: float = 
     el = elastic_constants(pk)
     t2 = time.perf_counter()
     test = PenetrationTest({"indenter_diameter": PUNCH_DIAMETER, "penetration_speed": speed,
-                            "max_penetration": travel, "record_penetration": travel / 60.0}, packing=pk)
+                            "max_penetration": travel, "record_penetration": travel / 80.0,
+                            "equilibrium_ratio": 1e-4}, packing=pk)
     res = test.run()
     t3 = time.perf_counter()
     R, h = _specimen_geometry(pk)
@@ -76,11 +76,21 @@ def punch_check(count: int, seed: int = 1, speed: float = 0.01, travel: float = 
     k_layer = k_half * layer_factor(a, h, nu)
     k = res.summary["initial_stiffness"]
     tb = res.tables["test"]
-    return {"count": count, "particles": int(pk.radius.size), "r0": r0, "a_over_d": a / (2.0 * 1.125 * r0),
+    # the punch touches n particles through n linear springs (the pair of a particle and the
+    # rigid punch has the particle's kn), in series with the continuum: the DEM's own interface
+    load, contacts = tb.column("load"), tb.column("indenter_contacts")
+    window = (load >= 0.1 * load.max()) & (load <= 0.4 * load.max())
+    n_c = float(np.mean(contacts[window])) if window.any() else float(contacts[-1])
+    k_springs = n_c * STONE.normal_stiffness
+    k_series = 1.0 / (1.0 / k_layer + 1.0 / k_springs)
+    return {"count": count, "particles": int(pk.radius.size), "r0": r0, "a_over_d": a / (2.5 * r0),
             "specimen_radius": R, "specimen_height": h, "youngs_modulus": E, "poisson_ratio": nu,
             "E_platens": el["E_platens"], "stiffness": k, "stiffness_half_space": k_half,
             "stiffness_layer": k_layer, "error": k / k_layer - 1.0, "error_half_space": k / k_half - 1.0,
+            "indenter_contacts": n_c, "stiffness_with_contact_springs": k_series, "error_with_contact_springs":
+            k / k_series - 1.0,
             "inertial_number_max": res.summary["inertial_number_max"],
             "indenter_contacts_final": int(tb.column("indenter_contacts")[-1]),
-            "curve": {"penetration": tb.column("penetration").tolist(), "load": tb.column("load").tolist()},
+            "curve": {"penetration": tb.column("penetration").tolist(), "load": load.tolist(),
+                      "contacts": contacts.tolist()},
             "wall_time": {"specimen": t1 - t0, "elastic": t2 - t1, "punch": t3 - t2}}
