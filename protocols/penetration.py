@@ -129,11 +129,17 @@ class _TestEnds(StopCriterion):
 
     def remaining_steps(self, sim) -> int:
         t, cfg = self.test, self.test.config
-        travel = cfg["max_penetration"] + t.clearance
+        m = cfg["max_penetration"]
+        if t.stage == "settle":
+            travel = 2.0 * m + t.clearance
+        elif t.contact_at is None:     # at most clearance + m to the first contact (else an error), then m
+            travel = m + max(0.0, t.clearance + m - (t.z_start - t.indenter_z()))
+        else:
+            travel = max(0.0, m - (t.contact_at - t.indenter_z()))
         pen = int(math.ceil(travel / (t.speed * sim.dt))) + 1
         if t.stage == "settle":
             return max(1, cfg["max_settle_steps"] - sim.step_count) + pen
-        return max(1, t.settle_steps + pen - sim.step_count)
+        return pen
 
 
 TEST_KEYS = {
@@ -430,7 +436,7 @@ def check_specimen(cfg: dict, pk: Packing, where: str = "penetration.indenter_di
     R, _ = _specimen_geometry(pk)
     for d in cfg.get("indenter_diameters") or [cfg["indenter_diameter"]]:
         if d >= 2.0 * R:
-            raise ConfigError(where if "indenter_diameters" not in cfg else "penetration.indenter_diameters", d,
+            raise ConfigError("penetration.indenter_diameters" if cfg.get("indenter_diameters") else where, d,
                               f"the indenter must be narrower than the specimen (diameter {2.0 * R:.4g} m)")
 
 

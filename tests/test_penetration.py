@@ -171,3 +171,23 @@ def test_the_embedded_default_is_valid_and_registered():
     assert len(c["indenter_diameters"]) >= 2 and doc.bonds is not None
     from protocols.penetration import DEFAULT_CONFIG
     assert tomllib.loads(DEFAULT_CONFIG)["penetration"]["indenter_diameter"] in c["indenter_diameters"]
+
+
+@pytest.mark.slow   # 495 spheres: about 4 min on two loaded cores
+def test_elastic_punch_stiffness_is_bounded_by_the_flat_punch():
+    """Unbreakable bonds: the initial stiffness of the load–penetration curve against the
+    rigid flat punch on an elastic layer, K = 2aE/(1 − ν²) · layer_factor, E and ν measured on
+    the same packing in unconfined compression (protocols.verification.flat_punch), with the
+    punch's n contact springs kn in series (the DEM's interface). A rigid punch in full contact
+    over πa² is the stiffest way to load that area, so the measurement lies below this estimate;
+    it lies within 45 % of it (−38 % measured, README "The uniaxial penetration test": the
+    punch touches only the highest spheres, 7 here, as point loads). The plain continuum
+    answer is not met within 10 % at any affordable size (README's refinement table)."""
+    from protocols.verification.flat_punch import punch_check
+    r = punch_check(500)
+    assert r["inertial_number_max"] < 1e-3
+    # a bonded random packing of spheres with ks/kn = 1/2: 0 < ν < 0.25 (isotropic packings:
+    # ν = (1 − ks/kn)/(4 + ks/kn) = 0.11 in the uniform-strain estimate, a little above it relaxed)
+    assert 0.0 < r["poisson_ratio"] < 0.25
+    assert r["stiffness"] < r["stiffness_with_contact_springs"] < r["stiffness_layer"]
+    assert r["error_with_contact_springs"] > -0.45
