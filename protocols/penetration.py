@@ -493,8 +493,8 @@ def _study_plot(summaries: list[dict]):
 # ---------------------------------------------------------------------------------------
 
 SERIES_KEYS = {
-    "indenter_diameters": Key("list[float]", [], "m", "indenter diameters of the size study (empty: one test "
-                              "with indenter_diameter)"),
+    "indenter_diameters": Key("list[float]", None, "m", "indenter diameters of the size study (default: one "
+                              "test with indenter_diameter)"),
     **TEST_KEYS,
 }
 
@@ -521,13 +521,13 @@ class PenetrationSeries(Protocol):
         self.results: list[ProtocolResult] = []
 
     def check(self, config: dict) -> None:
-        ds = config["indenter_diameters"]
+        ds = config["indenter_diameters"] or []
         if any(not (d > 0 and math.isfinite(d)) for d in ds) or len(set(ds)) != len(ds):
             raise ConfigError("penetration.indenter_diameters", ds, "must be different diameters > 0 (m)")
 
     @property
     def diameters(self) -> list[float]:
-        return list(self.config["indenter_diameters"]) or [self.config["indenter_diameter"]]
+        return list(self.config["indenter_diameters"] or [self.config["indenter_diameter"]])
 
     def run(self, progress=None, stop=None, chunk=None) -> ProtocolResult:
         base = {k: v for k, v in self.config.items() if k != "indenter_diameters"}
@@ -550,7 +550,7 @@ class PenetrationSeries(Protocol):
         summary.update({k: head[k] for k in ("coefficient", "initial_stiffness", "penetration_at_peak",
                                              "failure_mode", "shear_share", "quasi_static", "rate_scaling",
                                              "penetration_speed", "inertial_number_max", "time_scaling")})
-        if len(self.config["indenter_diameters"]) > 0:
+        if self.config["indenter_diameters"]:
             summary["tests"] = tests
         tables = {}
         for n, t in enumerate(self.tests):
