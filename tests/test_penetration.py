@@ -162,6 +162,11 @@ def test_an_unbonded_specimen_is_refused_and_a_bonded_one_kept():
     assert bonded.bonds["kind"] == "parallel" and bonded.bonds["gap"] == WEAK["gap"]
 
 
+def test_one_indenter_is_a_series_of_one(lattice):
+    doc = PenetrationDocument({"specimen": SPEC, "bonds": WEAK, "penetration": {"indenter_diameter": 0.02}})
+    assert PenetrationSeries(doc.series_config, packing=lattice).diameters == [0.02]
+
+
 def test_the_embedded_default_is_valid_and_registered():
     import tomllib
     from app.protocol_run import PROTOCOLS, load_document
