@@ -85,3 +85,39 @@ def test_agreement_benchmark_compares_two_backends_ball_by_ball(tmp_path):
     assert res["backends"] == ["cpu", "cpu"] and res["n"] == 1000
     assert res["max_position_difference_over_radius"] == 0.0
     assert res["max_velocity_difference_over_max_speed"] == 0.0
+
+
+@pytest.mark.parametrize("argv, key", [(["bench", "triaxial", "--safety", "0.2,2"], "--safety"),
+                                       (["bench", "triaxial", "--safety", "x"], "--safety"),
+                                       (["bench", "specimen", "--shapes", "sphere,cube"], "--shapes")])
+def test_protocol_benchmarks_refuse_bad_options(argv, key, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and key in err[0]
+
+
+@pytest.mark.slow   # two triaxial tests of 150 spheres
+def test_triaxial_benchmark_safety_study():
+    """The safety study runs the single test again at each further safety factor. Doubling
+    the safety doubles the time step, so a run that consolidates takes about half the steps
+    (the shearing, a set strain at a set rate, exactly half); a run that cannot reach
+    equilibrium at its step is recorded as the study's finding, not raised (measured:
+    safeties 0.4 and 0.7 never reached the equilibrium ratio 0.01, 0.2 did)."""
+    from app.bench.protocols import triaxial_bench
+    from dem.materials import Material
+    from protocols.triaxial import Packing
+    stone = Material(name="stone", model="linear", density=2700.0, normal_stiffness=1e6, shear_stiffness=1e6,
+                     friction=0.5, restitution=0.5)
+    loose = Packing.cloud(150, 0.002, 0.003, 0.016, 0.05, stone, seed=2)
+    dense = loose.compacted(1e5, friction=0.0, servo_max_speed=0.5, safety=0.5, consolidation_tolerance=0.02)
+    res = triaxial_bench(safeties=(0.4,), series=False, packing=dense, overrides={"max_consolidation_steps": 150_000})
+    ref, doubled = res["safety_study"]
+    assert ref is res["single"] or ref == res["single"]
+    assert ref["safety"] == 0.2 and doubled["safety"] == 0.4 and ref["peak_error"] == 0.0
+    assert res["single"]["sphere_steps_per_second"] == pytest.approx(
+        150 * res["single"]["steps"] / res["single"]["wall_time"], rel=1e-12)
+    if "error" in doubled:
+        assert "max_consolidation_steps" in doubled["error"]
+    else:
+        assert doubled["dt"] == pytest.approx(2 * ref["dt"], rel=1e-6)
+        assert 0.35 < doubled["steps"] / ref["steps"] < 0.65

@@ -79,6 +79,46 @@ def _agreement(args) -> int:
     return 1 if "error" in res else 0
 
 
+def _specimen(args) -> int:
+    from .protocols import SIZES, specimen_bench, specimen_report
+    from .throughput import write_json
+    shapes = [s.strip() for s in args.shapes.split(",") if s.strip()]
+    for s in shapes:
+        if s not in ("sphere", "polyhedron", "ellipsoid"):
+            raise ConfigError("--shapes", s, "allowed: sphere, polyhedron, ellipsoid (comma-separated)")
+    if not shapes:
+        raise ConfigError("--shapes", args.shapes, "name at least one of sphere, polyhedron, ellipsoid")
+    res = specimen_bench(args.size, shapes)
+    print(specimen_report(res))
+    if args.json:
+        write_json(args.json, res)
+    return 0
+
+
+def _triaxial(args) -> int:
+    from .protocols import triaxial_bench, triaxial_report
+    from .throughput import write_json
+    safeties = []
+    for f in (args.safety or "").split(","):
+        if f.strip():
+            try:
+                v = float(f)
+            except ValueError:
+                raise ConfigError("--safety", f, "must be numbers in (0, 1], comma-separated") from None
+            if not 0.0 < v <= 1.0:
+                raise ConfigError("--safety", v, "must be in (0, 1]")
+            safeties.append(v)
+    if args.specimen:
+        import os
+        if not os.path.isfile(args.specimen):
+            raise ConfigError("--specimen", args.specimen, "no such file; expected a specimen.npz")
+    res = triaxial_bench(args.size, safeties, series=not args.no_series, specimen_file=args.specimen)
+    print(triaxial_report(res))
+    if args.json:
+        write_json(args.json, res)
+    return 0
+
+
 def add_subcommand(sub) -> None:
     b = sub.add_parser("bench", help="benchmarks (figures printed and written as JSON)")
     bs = b.add_subparsers(dest="bench", required=True)
@@ -119,3 +159,19 @@ def add_subcommand(sub) -> None:
                    help="times the runs with and without the memo take turns; medians (default 1)")
     c.add_argument("--json", help="write the figures to this JSON file")
     c.set_defaults(func=_compile)
+    s = bs.add_parser("specimen", help="build time of the AC-13 specimen, spheres and polyhedral clumps")
+    s.add_argument("--size", choices=["full", "small"], default="full",
+                   help="full: Ø100 × 150 mm (default); small: Ø60 × 60 mm")
+    s.add_argument("--shapes", default="sphere,polyhedron", help="particle shapes, comma-separated "
+                   "(default sphere,polyhedron)")
+    s.add_argument("--json", help="write the figures to this JSON file")
+    s.set_defaults(func=_specimen)
+    x = bs.add_parser("triaxial", help="wall time of one triaxial test and of the four-pressure series")
+    x.add_argument("--size", choices=["full", "small"], default="full",
+                   help="full: Ø100 × 150 mm AC-13 specimen (default); small: Ø60 × 60 mm")
+    x.add_argument("--specimen", help="test this specimen.npz instead of making one")
+    x.add_argument("--no-series", action="store_true", help="time the single test only")
+    x.add_argument("--safety", help="also run the single test at these time-step safety factors "
+                   "(comma-separated): peak error and wall time against the smallest")
+    x.add_argument("--json", help="write the figures to this JSON file")
+    x.set_defaults(func=_triaxial)
