@@ -762,12 +762,5 @@ def document_packing(document: "TriaxialDocument", progress=None) -> Packing:
     """The specimen of a triaxial config as a ``Packing``: made here when ``[specimen]`` is
     inline, else read from its file (what ``TriaxialDocument.run`` tests; the viewer runs
     the tests one by one on it)."""
-    if document.specimen is not None:
-        spec = document.specimen
-        spec.run(progress=None if progress is None else (lambda d, t, m: progress(d, t, f"specimen: {m}")))
-        data = spec.specimen_data(spec.sim)
-        particles, density = spec.config["particles"], spec.config["mix"]["aggregate_density"]
-    else:
-        data = document.specimen_file
-        particles, density = data["header"].get("stone", {}), data["header"]["mix"]["aggregate_density"]
-    return packing_from_specimen(data, stone_material(particles, density, document.overrides))
+    data, material, _, _ = document.make_specimen(progress)
+    return packing_from_specimen(data, material)
