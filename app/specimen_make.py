@@ -36,7 +36,9 @@ def _make(args) -> int:
     s = res.summary
     print(f"{s['particles']} stones, coarse fraction {s['coarse_volume_fraction']:.4f} (target "
           f"{s['target_coarse_volume_fraction']:.4f}), VV {s['air_voids_percent']:.2f} %, VMA {s['vma_percent']:.2f} %, "
-          f"DEM porosity {s['dem_porosity']:.4f}; {res.run['steps']} steps in {res.run['wall_time']:.3g} s -> {path}")
+          f"DEM porosity {s['dem_porosity']:.4f}"
+          + (f", {s['mastic'].get('links', 0)} {s['mastic']['model']} links" if s["mastic"]["model"] != "none" else "")
+          + f"; {res.run['steps']} steps in {res.run['wall_time']:.3g} s -> {path}")
     return 0
 
 
@@ -52,6 +54,13 @@ def _report(args) -> int:
             ("air voids VV", f"{fig['air_voids_percent']:.2f} %"), ("VMA", f"{fig['vma_percent']:.2f} %"),
             ("VFA", f"{fig['vfa_percent']:.2f} %"), ("DEM porosity", f"{fig['dem_porosity']:.4f}"),
             ("height", f"{fig['height'] * 1e3:.2f} mm"), ("largest overlap", f"{fig['max_overlap_ratio']:.2e} of a radius")]
+    m = fig.get("mastic", {"model": "none"})
+    rows.append(("mastic", m["model"]))
+    if m["model"] != "none":
+        rows += [("film thickness", f"{m['film_thickness'] * 1e3:.3f} mm (compaction film "
+                                    f"{m['compaction_film'] * 1e3:.3f} mm)"),
+                 ("links", f"{m.get('links', 0)} ({m.get('links_per_stone', 0.0):.2f} per stone, gap ≤ "
+                           f"{m['link_gap'] * 1e3:.3f} mm)")]
     w = max(len(k) for k, _ in rows)
     lines = [f"{k:<{w}}  {v}" for k, v in rows]
     lines.append("sieve (mm)  passing (%)  target (%)")

@@ -16,6 +16,10 @@
 5. ends when the platen holds that height and both the mean unbalanced-force ratio and the
    specific kinetic energy are below their limits.
 
+With mastic (``[mastic] model`` "burgers" or "parallel", ``protocols.mastic``) the stones
+are compacted as if coated (radius + the compaction film); the specimen file then holds
+the true radii and the links: the pairs of stones whose films meet.
+
 Affordability: density scaling. Every stone's density is multiplied by
 ``compaction.density_scaling`` (f), gravity is left as it is. The critical time step grows
 by √f; a quasi-static packing does not depend on the stones' mass (free fall, restitution
@@ -102,9 +106,7 @@ SECTIONS: dict[str, dict[str, Key]] = {
         "rolling_friction": Key("float", 0.2, "-", "rolling resistance μr of the stones: spheres that stand "
                                 "for angular stones do not roll freely (PFC rrlinear)", min=0.0),
     },
-    "mastic": {
-        "model": Key("str", "none", "-", "mastic between the stones (links and mastic balls come later)", ("none",)),
-    },
+    "mastic": None,                   # protocols.mastic.MASTIC_KEYS (filled in below)
     "compaction": {
         "target_coarse_fraction": Key("float", None, "-", "coarse-particle volume fraction to compact to "
                                       "(default: from the mix, volumetrics.md)", min=0.0, max=1.0, min_open=True),
@@ -131,6 +133,11 @@ SECTIONS: dict[str, dict[str, Key]] = {
         "max_steps": Key("int", 2_000_000, "-", "steps after which the run ends unfinished (a failure)", min=1),
     },
 }
+
+
+from protocols.mastic import MASTIC_KEYS  # noqa: E402  (no Taichi: a light import)
+
+SECTIONS["mastic"] = MASTIC_KEYS
 
 
 class SpecimenError(MasticError):
@@ -336,7 +343,7 @@ class Specimen(Protocol):
         b.set_pair("stone", "steel", friction=part["wall_friction"])
         cl = p["clumps"]
         if cl is None:
-            b.add_balls(0.5 * p["diameters"], p["centres"], material="stone")
+            b.add_balls(0.5 * p["diameters"] + p["mastic"]["compaction_film"], p["centres"], material="stone")
         else:
             from dem.clumps import random_quaternions
             quats = random_quaternions(len(p["centres"]), np.random.default_rng([c["seed"], 3]))
@@ -496,7 +503,12 @@ class Specimen(Protocol):
         """Arrays and header of the finished specimen (see ``write_specimen``)."""
         if not sim.model.n_clumps:
             b = sim.snapshot(what=("balls",))["balls"]
-            return {"header": self.header(sim), "position": b["position"], "radius": b["radius"]}
+            # the true radii (the compaction film was a coat) and the links between them
+            r = 0.5 * self.plan["diameters"]
+            out = {"header": self.header(sim), "position": b["position"], "radius": r}
+            if self.plan["mastic"]["model"] != "none":
+                out["link_pairs"] = self.links(b["position"])
+            return out
         cl, ca = self.plan["clumps"], sim.snapshot(what=("clumps",))["clumps"]
         out = {"header": self.header(sim), "position": ca["position"], "radius": 0.5 * self.plan["diameters"],
                # the plan's template of each stone (the builder numbers templates by first use)
@@ -505,6 +517,20 @@ class Specimen(Protocol):
             for f in TEMPLATE_FIELDS:
                 out[f"template{k}_{f}"] = np.asarray(getattr(t, f), float if f != "faces" else np.int64)
         return out
+
+    def links(self, position) -> np.ndarray:
+        """(P, 2) stones joined by mastic: surface gap of the true spheres ≤ the link gap."""
+        from protocols.mastic import link_pairs
+        return link_pairs(position, 0.5 * self.plan["diameters"], self.plan["mastic"]["link_gap"])
+
+    def mastic_figures(self, sim) -> dict:
+        """The ``[mastic]`` figures of the specimen now: model, film thicknesses (m), mastic
+        volume (m³), stones' surface (m²), link gap (m), links and links per stone."""
+        m = dict(self.plan["mastic"])
+        if m["model"] != "none" and not sim.model.n_clumps:
+            n = len(self.links(sim.snapshot(what=("balls",))["balls"]["position"]))
+            m.update({"links": n, "links_per_stone": 2.0 * n / len(self.plan["diameters"])})
+        return m
 
     def volumetrics(self, sim) -> dict:
         """Volumetrics of the specimen now (``protocols.volumetrics.specimen_volumetrics``):
@@ -516,6 +542,11 @@ class Specimen(Protocol):
         # rigid stones keep their volume: the spheres' 4/3 π r³, the clumps' true shapes
         vol = specimen_volumetrics(p["solid_volume"], mould.area * h, p["mix"], p["passing_at_cut"])
         m = sim.measure(mould_region(mould, h))
+        if p["mastic"]["compaction_film"] > 0:
+            # the scene's stones are coated: its porosity is the coated stones'; the true
+            # spheres, a film apart, do not overlap, so theirs is exact
+            vol["coated_porosity"] = float(m["porosity"])
+            m = {**m, "porosity": 1.0 - vol["coarse_volume_fraction"]}
         vol.update({"target_coarse_volume_fraction": p["target_coarse_fraction"], "dem_porosity": float(m["porosity"]),
                     "coordination_number": float(m["coordination_number"]), "height": h})
         return vol
@@ -533,6 +564,7 @@ class Specimen(Protocol):
                                   {"n_spheres": int(t.n_spheres), "volume": float(t.volume), "sieve_size": float(sv),
                                    "source": t.source} for t, sv in zip(p["clumps"]["templates"], p["clumps"]["sieve"])]},
                 "density_scaling": c["compaction"]["density_scaling"],
+                "mastic": {"params": c["mastic"], **self.mastic_figures(sim)},
                 "volumetrics": vol, "max_overlap_ratio": self.max_overlap_ratio(sim), "software": versions()}
 
     def summarize(self, sim) -> dict:
@@ -547,7 +579,8 @@ class Specimen(Protocol):
                 "target_height": p["target_height"], "bed_height": float(np.max(b["position"][:, 2] + b["radius"])),
                 "platen_stress": self.platen_stress(sim), "unbalanced_ratio": self.unbalanced_ratio(sim),
                 "kinetic_energy_per_kg": self.specific_kinetic_energy(sim), "contacts": c["count"],
-                "scaling": {"kind": "density", "factor": self.config["compaction"]["density_scaling"]}}
+                "scaling": {"kind": "density", "factor": self.config["compaction"]["density_scaling"]},
+                "mastic": self.mastic_figures(sim)}
 
     def max_overlap_ratio(self, sim) -> float:
         """Largest overlap of two stones over the smaller radius, or of a stone with a wall
@@ -672,6 +705,8 @@ def plan(cfg: dict, grad, mix) -> dict:
         clumps.update(which=which, scale=scale)
     solid = float(volumes.sum())
     target_height = solid / (mould.area * target)
+    mastic = mastic_plan(cfg, clumps, 0.5 * d, mould.area * target_height, target, mix)
+    reach = reach + mastic["compaction_film"]          # the coated stones are what the cloud places
     # the cloud places bounding spheres: their volume sets the extension
     cloud_height = max(float(sphere_volumes(2 * reach).sum()) / (mould.area * comp["cloud_fraction"]),
                        target_height * 1.05, 2.2 * float(reach.max()))
@@ -686,7 +721,36 @@ def plan(cfg: dict, grad, mix) -> dict:
                  "fines_mass": sample.fines_mass}
     return {"mould": mould, "diameters": d, "centres": centres, "gradation": gradation, "mix": mix,
             "passing_at_cut": p_cut, "target_coarse_fraction": target, "solid_volume": solid,
-            "target_height": target_height, "cloud_height": cloud_height, "clumps": clumps}
+            "target_height": target_height, "cloud_height": cloud_height, "clumps": clumps, "mastic": mastic}
+
+
+def mastic_plan(cfg: dict, clumps, radii, volume: float, target: float, mix) -> dict:
+    """The ``[mastic]`` of a plan: the mastic volume V_m = (1 − coarse − VV/100)·V (m³) of
+    the specimen's ``volume`` V (m³) at the coarse fraction ``target``, the stones' surface
+    S (m²), the film thickness t = V_m/S unless given (m), and the compaction film t_c
+    (m, 0 without mastic or coated compaction; see ``protocols.mastic``)."""
+    from protocols.mastic import coat_thickness, film_thickness
+    m = cfg["mastic"]
+    out = {"model": m["model"], "compaction_film": 0.0}
+    if m["model"] == "none":
+        return out
+    if clumps is not None:
+        raise ConfigError("mastic.model", m["model"], 'mastic links are made between sphere stones for now; use '
+                          'particles.shape = "sphere" or mastic.model = "none"')
+    fraction = 1.0 - target - mix.air_voids_percent / 100.0
+    if fraction <= 0.0:
+        raise ConfigError("mastic.model", m["model"], f"the specimen leaves no room for mastic (coarse fraction "
+                          f"{target:.4g} + air voids {mix.air_voids_percent:g} % ≥ 1); lower "
+                          "compaction.target_coarse_fraction or mix.air_voids_percent")
+    out["mastic_volume"] = fraction * volume
+    out["stone_surface"] = float(np.sum(4.0 * math.pi * np.asarray(radii, float) ** 2))
+    out["volumetric_film_thickness"] = film_thickness(out["mastic_volume"], radii)
+    out["film_thickness"] = m["film_thickness"] or out["volumetric_film_thickness"]
+    if m["coated_compaction"]:
+        out["compaction_film"] = min(out["film_thickness"], coat_thickness(radii, volume, m["coated_fraction"]))
+    out["link_gap"] = m["link_gap_factor"] * (out["compaction_film"] if m["coated_compaction"]
+                                              else out["film_thickness"])
+    return out
 
 
 def clump_templates(part: dict, seed: int) -> dict:
@@ -769,6 +833,14 @@ def load_specimen(path: str) -> dict:
             or not np.all(np.isfinite(pos)) or not np.all(rad > 0)):
         raise ConfigError("specimen", str(path), f"its position (N,3) and radius (N,) arrays are missing or bad; {want}")
     out = {"header": header, "position": pos.astype(float), "radius": rad.astype(float)}
+    model = header.get("mastic", {}).get("model", "none")
+    if model != "none":
+        links = arrays.get("link_pairs")
+        if (links is None or links.dtype.kind not in "iu" or links.ndim != 2 or links.shape[1:] != (2,)
+                or (links.size and (links.min() < 0 or links.max() >= len(rad) or np.any(links[:, 0] == links[:, 1])))):
+            raise ConfigError("specimen", str(path), f"its mastic is {model!r} but its link_pairs (P,2) array of "
+                              f"stone indices is missing or bad; {want}")
+        out["link_pairs"] = links.astype(np.int64)
     templates = header.get("particles", {}).get("templates", [])
     if templates:
         from types import SimpleNamespace
@@ -800,10 +872,13 @@ def specimen_into_builder(specimen, builder=None, material: str | None = None):
 
 
 def report(path: str) -> dict:
-    """The result.json figures of a specimen file (issue 15's keys and the volumetrics)."""
+    """The result.json figures of a specimen file (issue 15's keys, the volumetrics and the
+    mastic: model, film thicknesses, link count)."""
     data = load_specimen(path)
     h = data["header"]
     vol = h["volumetrics"]
+    mastic = {k: v for k, v in h.get("mastic", {"model": "none"}).items() if k != "params"}
     return {**figures(h["gradation"], vol, len(data["radius"]), h.get("max_overlap_ratio", math.nan)),
+            "mastic": mastic,
             "dem_porosity": vol.get("dem_porosity"), "height": vol.get("height"), "mould": h["mould"],
             "seed": h.get("seed"), "format_version": h["format_version"], "software": h.get("software", {})}

@@ -47,15 +47,23 @@ class Packing:
 
     position (N, 3) m, radius (N,) m; mould_radius (m) and height (m, the top platen's
     starting height); axis_xy: the mould axis's (x, y) (m); material: a ``dem.Material``
-    (its density in kg/m³ sets the particles' mass); bonds: ``SceneBuilder.add_bonds``
-    keywords for a bonded specimen (mastic as bonds), or None."""
+    (its density in kg/m³ sets the particles' mass); bonds: the links of a bonded specimen
+    (mastic as bonds): a list of ``SceneBuilder.add_bonds`` keyword dicts, one per rule
+    (``packing_from_specimen`` gives one per link, each with explicit ``pairs`` of ball
+    indices = the specimen's stone order), a single such dict, or None."""
     position: np.ndarray
     radius: np.ndarray
     mould_radius: float
     height: float
     material: object
     axis_xy: tuple = (0.0, 0.0)
-    bonds: dict | None = None
+    bonds: list[dict] | dict | None = None
+
+    def bond_rules(self) -> list[dict]:
+        """``bonds`` as a list of ``SceneBuilder.add_bonds`` keyword dicts ([] for none)."""
+        if not self.bonds:
+            return []
+        return [self.bonds] if isinstance(self.bonds, dict) else list(self.bonds)
 
     @property
     def d50(self) -> float:
@@ -199,8 +207,8 @@ class TriaxialTest(Protocol):
         b.add_plane([cx, cy, 0.0], [0, 0, 1], material=ends.name, name="bottom")
         b.add_plane([cx, cy, pk.height], [0, 0, -1], material=ends.name, name="top")
         b.add_cylinder([cx, cy, 0.0], [0, 0, 1], pk.mould_radius, material=side.name, inside=True, name="side")
-        if pk.bonds:
-            b.add_bonds(**pk.bonds)
+        for rule in pk.bond_rules():
+            b.add_bonds(**rule)
         model = b.finalize(energy=False, local_damping=cfg["local_damping"])
         sim = Simulation(model, Settings(gravity=(0.0, 0.0, 0.0), local_damping=cfg["local_damping"],
                                          safety=cfg["safety"]))
@@ -347,6 +355,8 @@ class TriaxialTest(Protocol):
 
     def summarize(self, sim) -> dict:
         t = self.table()
+        # links (mastic) at the end of the test: installed, intact, broken in tension / shear
+        bonds = sim.bond_figures() if sim.model.features.bonds else {}
         if len(t.rows) < 3:
             raise ConfigError("triaxial.record_strain", self.config["record_strain"],
                               "the test recorded fewer than three rows; lower record_strain")
@@ -370,6 +380,8 @@ class TriaxialTest(Protocol):
             "axial_strain_rate": self.rate, "consolidation_steps": self.consolidation_steps,
             "porosity_consolidated": self.porosity_consolidated, "particles": int(self.packing.radius.size),
             "specimen_height": self.h0, "specimen_diameter": 2.0 * self.r0,
+            "links": bonds.get("count", 0), "broken_links": bonds.get("broken", 0),
+            "broken_links_tension": bonds.get("broken_tension", 0), "broken_links_shear": bonds.get("broken_shear", 0),
         }
 
     def tables(self, sim) -> dict[str, Table]:
@@ -526,12 +538,20 @@ def stone_material(particles: dict, density: float, overrides: dict | None = Non
 
 def packing_from_specimen(data: dict, material) -> Packing:
     """A ``Packing`` of a specimen (``protocols.specimen.load_specimen``'s dict or a
-    finished ``Specimen``'s ``specimen_data``): a cylinder mould only."""
+    finished ``Specimen``'s ``specimen_data``): a cylinder mould only. A specimen with
+    mastic links (header ``mastic``, array ``link_pairs``) gets them as ``bonds``: one
+    ``SceneBuilder.add_bonds`` rule per link (``protocols.mastic.link_rules``)."""
+    from protocols.mastic import link_rules
     m = data["header"]["mould"]
     if m.get("shape") != "cylinder":
         raise ConfigError("specimen.mould.shape", m.get("shape"), 'a triaxial specimen is a cylinder (shape = "cylinder")')
-    return Packing(np.asarray(data["position"], float), np.asarray(data["radius"], float),
-                   0.5 * float(m["diameter"]), float(m["height"]), material)
+    radius = np.asarray(data["radius"], float)
+    mastic = data["header"].get("mastic", {"model": "none"})
+    bonds = None
+    if mastic["model"] != "none":
+        bonds = link_rules(mastic["model"], mastic["params"], data["link_pairs"], radius) or None
+    return Packing(np.asarray(data["position"], float), radius, 0.5 * float(m["diameter"]), float(m["height"]),
+                   material, bonds=bonds)
 
 
 class TriaxialDocument:
@@ -580,14 +600,16 @@ class TriaxialDocument:
                                     (lambda d, t, m: progress(d, t, f"specimen: {m}")))
             data = self.specimen.specimen_data(self.specimen.sim)
             particles, density = self.specimen.config["particles"], self.specimen.config["mix"]["aggregate_density"]
-            spec_fig = res.summary
+            spec_fig = {**res.summary, **_mastic_figures(res.summary.get("mastic", {}))}
             from protocols.specimen import write_specimen
             files["specimen.npz"] = lambda path, data=data: write_specimen(path, data)
         else:
             data = self.specimen_file
             h = data["header"]
             particles, density = h.get("stone", {}), h["mix"]["aggregate_density"]
-            spec_fig = {k: h["volumetrics"].get(k) for k in ("coarse_volume_fraction", "air_voids_percent")}
+            spec_fig = {**{k: h["volumetrics"].get(k) for k in ("coarse_volume_fraction", "air_voids_percent",
+                                                                 "vma_percent", "vfa_percent")},
+                        **_mastic_figures(h.get("mastic", {}))}
         material = stone_material(particles, density, self.overrides)
         series = TriaxialSeries(self.series_config, packing=packing_from_specimen(data, material))
         out = series.run(progress=progress)
@@ -595,6 +617,12 @@ class TriaxialDocument:
         out.document = self.config
         out.files.update(files)
         return out
+
+
+def _mastic_figures(m: dict) -> dict:
+    """The specimen's mastic figures a triaxial result.json reports (m, counts)."""
+    return {"mastic_model": m.get("model", "none"), "film_thickness": m.get("film_thickness"),
+            "compaction_film": m.get("compaction_film"), "link_gap": m.get("link_gap"), "links": m.get("links", 0)}
 
 
 _PLACEHOLDER = Packing(np.zeros((1, 3)), np.ones(1), 1.0, 1.0, None)
