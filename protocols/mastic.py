@@ -53,7 +53,7 @@ MASTIC_KEYS: dict[str, Key] = {
     "coated_fraction": Key("float", 0.45, "-", "the coated stones fill at most this fraction of the specimen: "
                            "the compaction film is min(film_thickness, the coat that fills it)",
                            min=0.0, max=0.64, min_open=True),
-    "radius_multiplier": Key("float", 0.5, "-", "link (mastic bridge) radius λ·min(R1, R2)", min=0.0,
+    "radius_multiplier": Key("float", 1.0, "-", "link (mastic bridge) radius λ·min(R1, R2) (PFC: 1)", min=0.0,
                              min_open=True, max=1.0),
     "modulus": Key("float", 1.0e8, "Pa", "mastic's instantaneous (Maxwell) Young's modulus Em; a parallel bond's "
                    "Ē (order of asphalt mastic Burgers fits: " + _SOURCES + ")", min=0.0, min_open=True),

@@ -9,8 +9,9 @@ gap; each link's Burgers elements and parallel-bond stiffness are the mastic bri
 E·A/L (A = π(λ min R)², L = R1 + R2); a small linked specimen (AC-13 above 4.75 mm,
 Ø50 × 30 mm, soft stones as in tests/test_specimen.py) keeps its volumetrics, records its
 links in specimen.npz, and a triaxial scene loaded from the file installs the same links;
-bad input is a one-line error naming the key. Slow: the links give the specimen an
-unconfined strength, and cohesion that rises with the link strength.
+bad input is a one-line error naming the key. Slow: without links the envelope passes
+through the origin (c below 2 % of the largest peak), and the links give the specimen an
+unconfined strength that rises with theirs.
 """
 import json
 import math
@@ -194,3 +195,48 @@ def test_a_specimen_file_with_bad_links_is_refused(linked, tmp_path):
     with pytest.raises(ConfigError) as err:
         load_specimen(str(tmp_path / "bad.npz"))
     assert "link_pairs" in str(err.value) and "\n" not in str(err.value)
+
+
+def _linked_packing(linked, scale):
+    """The linked specimen as a Packing with its links' strengths × ``scale`` (0: the same
+    skeleton without links)."""
+    import dataclasses
+    from protocols.specimen import load_specimen
+    from protocols.triaxial import packing_from_specimen, stone_material
+    run, _ = linked
+    data = load_specimen(str(run / "specimen.npz"))
+    pk = packing_from_specimen(data, stone_material({"youngs_modulus": 5e8}, 2700.0))
+    # bridges as wide as the smaller stone (PFC's λ = 1), strengths 0.25 MPa × scale: at
+    # ×4 the links still break within the strain limit (a bridge's stress is about Em εa)
+    p = dict(data["header"]["mastic"]["params"], radius_multiplier=1.0, tensile_strength=2.5e5 * scale,
+             shear_strength=2.5e5 * scale)
+    return dataclasses.replace(pk, bonds=link_rules("parallel", p, data["link_pairs"], data["radius"]) if scale else None)
+
+
+# a bonded skeleton softens when its first links break and hardens again on friction: a
+# larger post-peak drop ends the test at its real peak
+SHEAR = {"inertial_number": 8e-4, "max_axial_strain": 0.06, "post_peak_drop": 0.5}
+
+
+@pytest.mark.slow   # a series of three tests and two unconfined tests on the Ø50 × 30 mm specimen, ~8 min loaded
+def test_links_give_an_unconfined_strength_that_rises_with_their_strength(linked):
+    from protocols.triaxial import TriaxialSeries, TriaxialTest
+    dry = TriaxialSeries({"confining_pressures": [0.0, 1e5, 2e5], **SHEAR}, packing=_linked_packing(linked, 0))
+    s = dry.run().summary
+    q_dry = max(t["peak_deviator_stress"] for t in s["tests"])
+    print(f"no links: c = {s['cohesion']:.4g} ± {s['cohesion_se']:.3g} Pa, φ = {s['friction_angle_deg']:.3g}°, "
+          f"q = {[round(t['peak_deviator_stress']) for t in s['tests']]}", flush=True)
+    # a skeleton without links has no tensile strength: its envelope passes through the origin
+    assert abs(s["cohesion"]) < 0.02 * q_dry
+    q_u = {0: s["tests"][0]["peak_deviator_stress"]}
+    for k in (1, 4):
+        f = TriaxialTest({"confining_pressure": 0.0, **SHEAR}, packing=_linked_packing(linked, k)).run().summary
+        print(f"links x{k}: unconfined peak {f['peak_deviator_stress']:.4g} Pa, links broken {f['broken_links']} "
+              f"({f['broken_links_tension']} tension, {f['broken_links_shear']} shear) of {f['links']}", flush=True)
+        assert f["broken_links"] == f["broken_links_tension"] + f["broken_links_shear"] > 0
+        q_u[k] = f["peak_deviator_stress"]
+    # the unconfined strength q_u = 2c tan(45° + φ/2) measures the cohesion at a given φ; a
+    # bonded packing's grows with its bond strength (Potyondy & Cundall 2004): the links
+    # give strength the dry skeleton lacks, and four times their strength at least twice q_u
+    assert q_u[1] > 1.5 * q_u[0]
+    assert q_u[4] > 2.0 * q_u[1]
