@@ -252,8 +252,8 @@ class PenetrationTest(Protocol):
         tris = indenter_mesh(cfg["indenter_diameter"], length) + np.array([cx, cy, self.z_start])
         b.add_plane([cx, cy, 0.0], [0, 0, 1], material=base.name, name="base")
         b.add_mesh(tris, material=steel.name, name="indenter")
-        if pk.bonds:
-            b.add_bonds(**pk.bonds)
+        for rule in pk.bond_rules():
+            b.add_bonds(**rule)
         model = b.finalize(energy=False, local_damping=cfg["local_damping"])
         g = (0.0, 0.0, -9.81) if cfg["gravity"] else (0.0, 0.0, 0.0)
         sim = Simulation(model, Settings(gravity=g, local_damping=cfg["local_damping"], safety=cfg["safety"]))
@@ -607,8 +607,8 @@ def elastic_constants(packing: Packing, strain: float = 2e-4, ratio: float = 1e-
     cx, cy = pk.axis_xy
     b.add_plane([cx, cy, 0.0], [0, 0, 1], material=smooth.name, name="bottom")
     b.add_plane([cx, cy, h], [0, 0, -1], material=smooth.name, name="top")
-    if pk.bonds:
-        b.add_bonds(**pk.bonds)
+    for rule in pk.bond_rules():
+        b.add_bonds(**rule)
     sim = Simulation(b.finalize(energy=False, local_damping=local_damping),
                      Settings(gravity=(0.0, 0.0, 0.0), local_damping=local_damping, safety=safety))
     top, bottom = sim.walls["top"], sim.walls["bottom"]
