@@ -98,6 +98,7 @@ def test_elastic_bonded_packing_conserves_energy():
     assert sim.bond_figures()["intact"] == 54
 
 
+@pytest.mark.slow   # 26 s; default run: the elastic bonded packing's energy
 def test_breaking_viscous_bonded_packing_balances_its_books():
     """Contact bonds that break, Burgers links with sliders and friction: what is lost is
     booked as Burgers dissipation, friction and released bond strain (within 1 %)."""

@@ -43,6 +43,7 @@ def test_resume_is_bit_identical(tmp_path):
     np.testing.assert_array_equal(ref.history.array(), resumed.history.array())
 
 
+@pytest.mark.slow   # 27 s; default run: files that are not checkpoints are refused
 def test_checkpoint_of_another_scene_is_refused(tmp_path):
     scene = _scene()
     sim = _sim(scene)

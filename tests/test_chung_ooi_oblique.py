@@ -24,7 +24,7 @@ def _run(number, **config):
     return res, proto.outcome()
 
 
-@pytest.mark.parametrize("material", ["al_oxide", "al_alloy"])
+@pytest.mark.parametrize("material", ["al_oxide", pytest.param("al_alloy", marks=pytest.mark.slow)])
 def test_4_oblique_impact_constant_speed(material):
     spec = co.TESTS[4]
     res, o = _run(4, material=material)
@@ -37,7 +37,7 @@ def test_4_oblique_impact_constant_speed(material):
     assert res.summary["contact_point_momentum_change"] < 0.02
 
 
-@pytest.mark.parametrize("material", ["steel", "polyethylene"])
+@pytest.mark.parametrize("material", ["steel", pytest.param("polyethylene", marks=pytest.mark.slow)])
 def test_5_oblique_impact_constant_normal_speed(material):
     v_t = np.geomspace(0.1, 70.0, 16)          # the issue's range 0.1 … 70 m/s
     res, o = _run(5, material=material, sweep=v_t.tolist())
@@ -52,7 +52,7 @@ def test_5_oblique_impact_constant_normal_speed(material):
     assert res.summary["contact_point_momentum_change"] < 0.02
 
 
-@pytest.mark.parametrize("material", ["al_alloy", "nylon"])
+@pytest.mark.parametrize("material", ["al_alloy", pytest.param("nylon", marks=pytest.mark.slow)])
 def test_6_impact_with_initial_spin(material):
     res, o = _run(6, material=material)
     theory, measured = o["theory"], o["measured"]
@@ -61,7 +61,7 @@ def test_6_impact_with_initial_spin(material):
     assert res.summary["contact_point_momentum_change"] < 0.02
 
 
-@pytest.mark.parametrize("material", ["al_alloy", "copper"])
+@pytest.mark.parametrize("material", ["al_alloy", pytest.param("copper", marks=pytest.mark.slow)])
 def test_7_two_spheres_opposite_spins(material):
     """Opposite spin vectors: the contact points move together, so nothing slips and the
     spins and tangential velocities come out unchanged, over the whole range."""
@@ -75,7 +75,7 @@ def test_7_two_spheres_opposite_spins(material):
     np.testing.assert_allclose(measured["v_n1_post"], theory["v_n1_post"], rtol=0.01)
 
 
-@pytest.mark.parametrize("material", ["al_alloy", "nylon"])
+@pytest.mark.parametrize("material", ["al_alloy", pytest.param("nylon", marks=pytest.mark.slow)])
 def test_8_small_sphere_on_large_dense_sphere(material):
     res, o = _run(8, material=material)
     pre, post, b, theory, measured = o["pre"], o["post"], o["balls"], o["theory"], o["measured"]
@@ -89,7 +89,7 @@ def test_8_small_sphere_on_large_dense_sphere(material):
     assert np.max(np.abs(p1 - p0)) < 1e-9 * m1 * 0.2
 
 
-@pytest.mark.slow     # a sweep of impacts; tests 4-8 stay in the default run
+@pytest.mark.slow     # a sweep of impacts; tests 4-8 stay in the default run (one material each; the second is slow)
 def test_shear_dashpot_moves_the_sticking_regime_towards_rigid_theory():
     """A stiffer shear dashpot (ζt) dissipates the tangential elastic rebound of a sticking
     contact, so test 4's small-angle results approach the rigid-body (perfectly sticking)

@@ -42,6 +42,7 @@ def _free_spin(omega_body, steps, every):
     return sim, e0, L0, L1, np.array(t), np.array(wb)
 
 
+@pytest.mark.slow   # 32–33 s; default run: clump collisions, bonds and porosity
 def test_torque_free_asymmetric_body_conserves_energy_and_momentum_and_flips():
     """10⁵ steps of free rotation near the intermediate principal axis: kinetic energy and
     the world angular momentum hold within 0.1 % (measured: 1e-9 and round-off); the spin
@@ -120,6 +121,7 @@ def test_symmetric_clump_dropped_flat_gets_no_spin():
     assert np.allclose(c["orientation"][0], [1, 0, 0, 0], atol=1e-12)
 
 
+@pytest.mark.slow   # 32–33 s; default run: clump collisions, bonds and porosity
 def test_polyhedral_clump_dropped_at_random_comes_to_rest(polyhedron):
     """A 12-sphere polyhedral clump dropped in a random orientation bounces, rocks and
     settles: within 2 s its kinetic energy falls below 1e-12 of the drop energy, it does

@@ -38,6 +38,7 @@ def test_undamped_frictionless_packing_conserves_energy():
     assert sim.contact_figures()["ball_count"] > 50                      # it stayed a packing
 
 
+@pytest.mark.slow   # 22 s; default run: the undamped packing conserves energy
 def test_friction_and_damping_account_for_the_loss():
     """With friction, damping and a moving wall, the books still balance (within 1 %)."""
     sim = _packing(mu=0.4, e=0.5, wall_speed=0.01)

@@ -54,6 +54,7 @@ def test_levels_follow_the_radius_range():
     assert [gl["off"] for gl in g] == list(np.cumsum([0] + [gl["cells"] for gl in g[:-1]]))
 
 
+@pytest.mark.slow   # 38 s; default run: the levels and the history across rebuilds
 def test_polydisperse_pairs_match_brute_force_and_forces_match_single_level():
     m = _scene()
     x, r = m.position, m.radius

@@ -100,6 +100,7 @@ def _normal(snap, key):
     raise KeyError(key)
 
 
+@pytest.mark.slow   # 61–76 s (each add/remove recompiles); default run: the removed ball
 def test_fed_balls_keep_mass_and_momentum_books_and_hit_the_bed_at_the_free_fall_speed():
     sim = settled_scene()
     b0 = sim.snapshot(("balls",))["balls"]
@@ -144,6 +145,7 @@ def test_fed_balls_keep_mass_and_momentum_books_and_hit_the_bed_at_the_free_fall
     assert math.sqrt(vz ** 2 + 2 * G * gap) == pytest.approx(math.sqrt(2 * G * h), rel=1e-6)
 
 
+@pytest.mark.slow   # 61–76 s (each add/remove recompiles); default run: the removed ball
 def test_clumps_come_and_go_with_their_members():
     sim = settled_scene()
     before = sim.snapshot(("balls",))["balls"]

@@ -68,6 +68,7 @@ def test_indenter_mesh_is_closed_with_the_nominal_face_area():
     assert tris[:, :, 2].min() == 0.0 and tris[:, :, 2].max() == pytest.approx(length, rel=1e-12)
 
 
+@pytest.mark.slow   # a bonded specimen penetrated, 40 s; default run: the indenter, the keys and documents
 def test_strength_is_f_p_over_a_of_the_recorded_curve(weak_run, tmp_path):
     test, res = weak_run
     f, t = res.summary, res.tables["test"]
@@ -90,6 +91,7 @@ def test_strength_is_f_p_over_a_of_the_recorded_curve(weak_run, tmp_path):
     assert (tmp_path / "run" / "load_penetration.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow   # a bonded specimen penetrated, 40 s; default run: the indenter, the keys and documents
 def test_broken_bonds_books_add_up(weak_run):
     test, res = weak_run
     f = res.summary

@@ -205,6 +205,7 @@ def _check_relaxed(spec, s, seen, sp):
     assert np.all(spec.plan["mould"].penetration(b["position"], b["radius"], h) <= slack)
 
 
+@pytest.mark.slow   # 65 s; default run: the placements, volumes and bad input
 def test_clumps_replace_the_balls_and_relax(made):
     spec, s, seen, sp = made
     _check_relaxed(spec, s, seen, sp)

@@ -132,6 +132,7 @@ def test_bad_input_from_a_fresh_process_has_no_traceback(tmp_path):
     assert len(lines) == 1 and "materials[0].poisson_ratio" in lines[0] and "Traceback" not in p.stderr
 
 
+@pytest.mark.slow   # 42 s; the pour runs by default in the viewer's demo tests
 def test_demo_writes_a_settled_bed(tmp_path, capsys):
     out = tmp_path / "demo"
     assert main(["demo", "--pour", "--out", str(out), "--balls", "400", "--duration", "0.3", "--quiet"]) == 0

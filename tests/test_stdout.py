@@ -77,6 +77,7 @@ def test_bench_throughput_report_on_stdout_figures_in_json(tmp_path):
     assert res["runs"][0]["n"] == 1000 and "1000 balls: timed run 1/1" in p.stderr
 
 
+@pytest.mark.slow   # 22 s; default run: the other commands' stdout
 def test_bench_agreement_keeps_its_workers_output_off_stdout(tmp_path):
     """Two worker processes (each imports Taichi, which would print its banner); two CPU
     runs of the same scene agree to the bit."""

@@ -82,6 +82,7 @@ def _ring_columns(table, n):
             np.array([table.column(f"ring{i}_sigma3") for i in range(n)]).T) if f"ring{n - 1}_radius" in cols else None
 
 
+@pytest.mark.slow   # 30 s and 19 s; default run: two rings live in tests/test_viewer_triaxial.py
 def test_rings_hold_sigma3_each_follow_the_platens_and_bulge(dense):
     """Four rings, rough platens: each ring's servo holds σ3 on its own lateral area within
     2 %; the stack spans the platens (ring i over [z_b + i h/4, z_b + (i + 1) h/4]), so the
@@ -118,6 +119,7 @@ def test_rings_hold_sigma3_each_follow_the_platens_and_bulge(dense):
     assert grow[1:3].mean() > 1.5 * max(grow[[0, 3]].mean(), 0.0)
 
 
+@pytest.mark.slow   # 30 s and 19 s; default run: two rings live in tests/test_viewer_triaxial.py
 def test_one_ring_equals_the_cylinder(dense):
     """A single ring that follows the platens is the rigid cylinder: the deviator curves
     agree within 2 % of the peak and σ3, εv within rounding of the chaotic packing

@@ -52,6 +52,7 @@ def outputs(cell):
     return "".join(text), "".join(html)
 
 
+@pytest.mark.slow   # 34 s; default run: the shapes notebook and the stored notebooks' check
 def test_quickstart_notebook_runs_and_shows_views_and_plots(monkeypatch, tmp_path):
     code = code_cells(run_notebook("quickstart.ipynb", monkeypatch))
     allhtml = "".join(outputs(c)[1] for c in code)

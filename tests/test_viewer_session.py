@@ -119,6 +119,7 @@ def test_pause_stops_the_step_counter_and_resume_restarts_it():
     drive(s, v, script)
 
 
+@pytest.mark.slow   # 32 s; default run: the scheduling, pause and step
 def test_parameters_are_edited_before_start_and_locked_while_running():
     s, v = demo_session(autostart=False, balls=200)
 

@@ -64,6 +64,7 @@ def _square(z, half):
     return np.array([[a, b, c], [a, c, d]], float)
 
 
+@pytest.mark.slow   # 31 s; default run: the mesh edge, STL file and tube rims
 def test_mesh_floor_matches_plane():
     """A ball bouncing on a two-triangle mesh floor feels exactly what a plane gives."""
     rec = ["contacts:max_normal_force", "ball:0:velocity"]
