@@ -40,7 +40,7 @@ from dem.errors import ConfigError
 from dem.scenefile import REQUIRED, Key, key_lines, validate_table
 
 __all__ = ["Key", "REQUIRED", "Protocol", "ProtocolResult", "Table", "StopCriterion", "Steps", "SimTime",
-           "RecorderReaches", "When", "ContactsEnded", "line_plot"]
+           "RecorderReaches", "When", "StageDone", "ContactsEnded", "line_plot"]
 
 
 # ---------------------------------------------------------------------------------------
@@ -146,6 +146,18 @@ class When(StopCriterion):
 
     def reached(self, sim) -> bool:
         return bool(self.fn(sim))
+
+
+class StageDone(StopCriterion):
+    """Reached once the protocol ``test`` has reached its stage ``"done"``; a subclass gives
+    ``remaining_steps`` from the test's stages."""
+    description = "test finished"
+
+    def __init__(self, test):
+        self.test = test
+
+    def reached(self, sim) -> bool:
+        return self.test.stage == "done"
 
 
 class ContactsEnded(StopCriterion):

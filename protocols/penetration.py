@@ -50,7 +50,7 @@ import numpy as np
 
 from dem.errors import ConfigError
 
-from .base import Key, Protocol, ProtocolResult, StopCriterion, Table
+from .base import Key, Protocol, ProtocolResult, StageDone, Table
 from .triaxial import Packing, SpecimenDocument
 
 __all__ = ["PenetrationTest", "PenetrationSeries", "PenetrationDocument", "TEST_KEYS", "SERIES_KEYS",
@@ -116,16 +116,9 @@ def initial_stiffness(penetration, load, lo: float = 0.1, hi: float = 0.4) -> fl
 # One test
 # ---------------------------------------------------------------------------------------
 
-class _TestEnds(StopCriterion):
+class _TestEnds(StageDone):
     """Reached when the test has finished; its step bound: the settle limit plus the
     penetration stage at the current step (exact once penetrating)."""
-    description = "test finished"
-
-    def __init__(self, test):
-        self.test = test
-
-    def reached(self, sim) -> bool:
-        return self.test.stage == "done"
 
     def remaining_steps(self, sim) -> int:
         t, cfg = self.test, self.test.config

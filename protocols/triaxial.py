@@ -32,7 +32,7 @@ import numpy as np
 from dem.errors import ConfigError
 
 from . import mohr_coulomb, stress_strain
-from .base import Key, Protocol, ProtocolResult, StopCriterion, Table
+from .base import Key, Protocol, ProtocolResult, StageDone, Table
 
 __all__ = ["Packing", "TriaxialTest", "TriaxialSeries", "TEST_KEYS", "SERIES_KEYS"]
 
@@ -108,17 +108,10 @@ class Packing:
 # One test
 # ---------------------------------------------------------------------------------------
 
-class _TestEnds(StopCriterion):
+class _TestEnds(StageDone):
     """Reached when the test has finished shearing; its step bound is the consolidation's
     limit plus the shearing stage's length at the current time step (an upper bound, exact
     once shearing has started)."""
-    description = "test finished"
-
-    def __init__(self, test):
-        self.test = test
-
-    def reached(self, sim) -> bool:
-        return self.test.stage == "done"
 
     def remaining_steps(self, sim) -> int:
         t, cfg = self.test, self.test.config
