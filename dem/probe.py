@@ -38,20 +38,24 @@ class ProbeKernels:
         pass: two threads adding into the same few walls cost about a tenth of a step."""
         ti.loop_config(serialize=True)
         for _ in range(1):
-            zero = ti.Vector([0.0, 0.0, 0.0])
-            for g in range(self.n_walls):
-                self.walls.wall_force[g] = zero
-                self.walls.wall_moment[g] = zero
-            for i in range(self.n_balls):
-                for k in range(self.walls.wrow_start[i], self.walls.wrow_start[i + 1]):
-                    g = self.walls.went_wall[k]
-                    f = self.walls.went_force[k]
-                    m = zero
-                    if ti.static(self.features.rolling):
-                        m = self.walls.went_mr[k]
-                    self.walls.wall_force[g] -= f
-                    lever = ti.cast(self.pos[i] - self.wall_reference(g), self.real) + self.walls.went_branch[k]
-                    self.walls.wall_moment[g] -= lever.cross(f) + m
+            self._sum_wall_totals()
+
+    @ti.func
+    def _sum_wall_totals(self):
+        zero = ti.Vector([0.0, 0.0, 0.0])
+        for g in range(self.n_walls):
+            self.walls.wall_force[g] = zero
+            self.walls.wall_moment[g] = zero
+        for i in range(self.n_balls):
+            for k in range(self.walls.wrow_start[i], self.walls.wrow_start[i + 1]):
+                g = self.walls.went_wall[k]
+                f = self.walls.went_force[k]
+                m = zero
+                if ti.static(self.features.rolling):
+                    m = self.walls.went_mr[k]
+                self.walls.wall_force[g] -= f
+                lever = ti.cast(self.pos[i] - self.wall_reference(g), self.real) + self.walls.went_branch[k]
+                self.walls.wall_moment[g] -= lever.cross(f) + m
 
     @ti.func
     def _block(self, b):

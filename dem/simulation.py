@@ -365,11 +365,8 @@ class Simulation:
         point (m: ``position``) of wall ``g`` now."""
         e = self.engine
         if what in ("force", "moment"):
-            self._read("wall_totals", e.compute_wall_totals)
-        if what == "force":
-            return np.array(e.walls.wall_force[g], float)
-        if what == "moment":
-            return np.array(e.walls.wall_moment[g], float)
+            from .walls.handle import read_walls
+            return np.array(read_walls(self)[what][g], float)
         grp, k = e.walls.group(g)
         return grp.velocity(k) if what == "velocity" else grp.position(k)
 

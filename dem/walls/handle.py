@@ -17,12 +17,19 @@ from . import registry
 from .cylinder import UNBOUNDED
 
 
-def wall_contacts(engine) -> dict[str, np.ndarray]:
-    """Per wall: touching balls (count), Σ of their normal stiffnesses (N/m) and, for
-    cylinders, the total radial force (N) (``WallKernels.compute_wall_contacts``)."""
-    engine.compute_wall_contacts()
-    return {"count": engine.walls.wall_contact_count.to_numpy(), "stiffness": engine.walls.wall_stiffness_sum.to_numpy(),
-            "radial": engine.walls.wall_radial_force.to_numpy()}
+def wall_readings(engine) -> dict[str, np.ndarray]:
+    """Per wall: touching balls (count), Σ of their normal stiffnesses (N/m), for cylinders
+    the total radial force (N), and the force (N) and moment (N·m) the balls exert on it:
+    one launch and one copy (``WallKernels.compute_wall_readings``)."""
+    engine.compute_wall_readings()
+    t = engine.walls.wall_readings.to_numpy()
+    return {"count": t[:, 0].astype(np.int64), "stiffness": t[:, 1], "radial": t[:, 2], "force": t[:, 3:6],
+            "moment": t[:, 6:9]}
+
+
+def read_walls(sim) -> dict[str, np.ndarray]:
+    """``wall_readings`` of the current step, shared by every handle until the next step."""
+    return sim._read("wall_readings", lambda: wall_readings(sim.engine))
 
 
 class WallHandle:
@@ -165,7 +172,7 @@ class WallHandle:
         return self._sim.wall_vector(self.index, "moment")
 
     def _contacts(self) -> dict:
-        return self._sim._read("wall_contacts", lambda: wall_contacts(self._sim.engine))
+        return read_walls(self._sim)
 
     @property
     def contact_count(self) -> int:

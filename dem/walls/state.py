@@ -35,10 +35,12 @@ class WallState:
         self.wall_moment = ti.Vector.field(3, real, nw)   # moment about its reference point (N·m)
         self.wall_kind = ti.field(ti.i32, nw)             # the kind's registry code
         self.wall_local = ti.field(ti.i32, nw)            # index within its kind
-        # per wall, filled on demand by compute_wall_contacts
+        # per wall, filled on demand by compute_wall_readings
         self.wall_contact_count = ti.field(ti.i32, nw)
         self.wall_stiffness_sum = ti.field(real, nw)      # Σ normal tangent stiffness (N/m)
         self.wall_radial_force = ti.field(real, nw)       # radial kinds: Σ radial push of the balls (N)
+        # these and wall_force/wall_moment per wall in one table, for one copy to numpy
+        self.wall_readings = ti.field(real, (nw, 9))
         # ball–wall entries (CSR by ball) with contact history; *_new are rebuild buffers
         cw = caps.wall_entries
         self.n_wall_entries = ti.field(ti.i32, ())
