@@ -164,8 +164,8 @@ TEST_KEYS = {
                           min=0.0, min_open=True, max=1.0),
     "seating_pressure": Key("float", 2.0e4, "Pa", "consolidation pressure of an unconfined test (σ3 = 0)",
                             min=0.0, min_open=True),
-    "consolidation_tolerance": Key("float", 0.01, "-", "relative stress error of both servos that ends "
-                                   "consolidation", min=0.0, min_open=True, max=0.5),
+    "consolidation_tolerance": Key("float", 0.01, "-", "relative stress error of both servos (averaged "
+                                   "over a chunk's servo updates) that ends consolidation", min=0.0, min_open=True, max=0.5),
     "equilibrium_ratio": Key("float", 0.01, "-", "mean unbalanced-force ratio below which the consolidated "
                              "specimen is in equilibrium", min=0.0, min_open=True),
     "max_consolidation_steps": Key("int", 400_000, "-", "consolidation that has not converged by then is an "
@@ -378,7 +378,10 @@ class TriaxialTest(Protocol):
     def _check_consolidated(self, sim) -> None:
         cfg = self.config
         tol = cfg["consolidation_tolerance"]
-        ok = abs(self.top_servo.error) < tol and max(abs(s.error) for s in self.lateral_servos) < tol
+        # the servos' errors averaged over this chunk's updates: a stiff packing's wall
+        # forces ring between updates (Servo.mean_error)
+        n = max(1, self.chunk_steps // cfg["servo_every"])
+        ok = abs(self.top_servo.mean_error(n)) < tol and max(abs(s.mean_error(n)) for s in self.lateral_servos) < tol
         ok = ok and sim.unbalanced_force_ratio() < cfg["equilibrium_ratio"]
         self._settled = self._settled + 1 if ok else 0
         if self._settled >= 3:
@@ -386,8 +389,8 @@ class TriaxialTest(Protocol):
         elif sim.step_count >= cfg["max_consolidation_steps"]:
             raise ConfigError("triaxial.max_consolidation_steps", cfg["max_consolidation_steps"],
                               f"consolidation to {self.consolidation_pressure:g} Pa did not converge (servo errors "
-                              f"{self.top_servo.error:+.3f} top, "
-                              f"{max((s.error for s in self.lateral_servos), key=abs):+.3f} side); "
+                              f"{self.top_servo.mean_error(n):+.3f} top, "
+                              f"{max((s.mean_error(n) for s in self.lateral_servos), key=abs):+.3f} side); "
                               "raise it or loosen consolidation_tolerance")
 
     def _start_shear(self, sim) -> None:
@@ -669,8 +672,13 @@ def packing_from_specimen(data: dict, material) -> Packing:
     bonds = None
     if mastic["model"] != "none":
         bonds = link_rules(mastic["model"], mastic["params"], data["link_pairs"], radius) or None
-    return Packing(np.asarray(data["position"], float), radius, 0.5 * float(m["diameter"]), float(m["height"]),
-                   material, bonds=bonds)
+    position = np.asarray(data["position"], float)
+    # the top platen is seated on the highest stone, as a laboratory seats it on the
+    # specimen: the mould's height is the whole mix's, and above a specimen's top stones
+    # lies mastic only (the AC-13 specimens' stones end 10 % (Ø60 × 60 mm) and 16 % (Ø100 × 150 mm) below it,
+    # and a platen started there spent most of the consolidation's step budget reaching them)
+    top = float(np.max(position[:, 2] + radius)) if len(radius) else float(m["height"])
+    return Packing(position, radius, 0.5 * float(m["diameter"]), min(float(m["height"]), top), material, bonds=bonds)
 
 
 class SpecimenDocument:

@@ -172,3 +172,17 @@ def test_a_series_needs_two_confinements():
     with pytest.raises(ConfigError) as err:
         TriaxialSeries({"confining_pressures": [1e5]}, packing=Packing(np.zeros((1, 3)), np.ones(1), 1.0, 1.0, STONE))
     assert err.value.key == "triaxial.confining_pressures"
+
+
+def test_the_top_platen_is_seated_on_the_highest_stone():
+    """A specimen's mould height is the whole mix's; the test's top platen starts on its
+    highest stone (top of the highest sphere, to the nanometre), or at the mould's height
+    when a stone reaches it."""
+    from protocols.triaxial import packing_from_specimen
+    radius = np.array([0.003, 0.004, 0.0025])
+    position = np.array([[0.0, 0.0, 0.003], [0.01, 0.0, 0.012], [-0.01, 0.0, 0.02]])
+    spec = {"header": {"mould": {"shape": "cylinder", "diameter": 0.05, "height": 0.04}, "mastic": {"model": "none"}},
+            "position": position, "radius": radius}
+    assert packing_from_specimen(spec, STONE).height == pytest.approx(0.0225, abs=1e-9)
+    spec["header"]["mould"]["height"] = 0.02
+    assert packing_from_specimen(spec, STONE).height == pytest.approx(0.02, abs=1e-12)

@@ -155,8 +155,20 @@ def test_platen_servo_settles_on_a_column_at_the_target_stress():
     top = sim.walls["top"]
     servo = top.servo(stress=sigma, area=area, max_speed=0.5)
     assert top.servo_control is servo and servo.every == 10
+
+    class Probe:
+        """Reads the servo's error at each of its updates, after it (same step's readings)."""
+        every, seen = 10, []
+
+        def update(self, sim):
+            self.seen.append(servo.error)
+    sim.controllers.append(Probe())
     sim.run(steps=3000)
     assert abs(servo.error) < 0.01
+    # the mean a consolidation judges is the mean of the errors seen at the last updates
+    assert len(Probe.seen) == 300
+    assert servo.mean_error(20) == pytest.approx(np.mean(Probe.seen[-20:]), rel=1e-12, abs=1e-15)
+    assert abs(servo.mean_error(20)) < 0.01
     assert abs(sim.history.column("wall:top:servo_error")[-1]) < 0.01
     force = sigma * area
     assert -sim.walls["floor"].force[2] == pytest.approx(force, rel=0.01)

@@ -19,6 +19,7 @@ registered controllers.
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 
@@ -101,6 +102,8 @@ class Servo:
             d = wall.normal
         self.direction = None if d is None else np.asarray(d, float)
         self.speed = 0.0                        # m/s along direction (radial: dR/dt)
+        # the relative errors seen at the latest updates, newest last (``mean_error``)
+        self.errors: deque = deque(maxlen=256)
         wall.fit_step(self.max_speed)
         old = wall.servo_control
         if old is not None:
@@ -122,6 +125,15 @@ class Servo:
         """Relative error (measured − target) / target (-)."""
         return (self.measured() - self.target) / self.target
 
+    def mean_error(self, updates: int) -> float:
+        """Mean relative error (-) over the last ``updates`` updates (fewer if fewer were
+        made). A stiff packing's wall force rings from one update to the next (on the
+        Ø100 × 150 mm AC-13 specimen of 55 GPa stones the platen's error alternated
+        +4.6 % / −5.0 % between updates about a mean of −0.2 %), so whether the wall holds
+        its target is judged on this mean, not on one update's sample."""
+        recent = list(self.errors)[-max(1, int(updates)):]
+        return float(np.mean(recent)) if recent else self.error
+
     def update(self, sim) -> None:
         """Set the wall's speed from the current error (called every ``every`` steps)."""
         w = self.wall
@@ -130,7 +142,9 @@ class Servo:
             scale = self.area
         elif self.mode == "radial_stress":
             scale = self.area if self.area is not None else w.lateral_area
-        df = (self.target - self.measured()) * scale          # force still missing (N)
+        measured = self.measured()
+        self.errors.append((measured - self.target) / self.target)
+        df = (self.target - measured) * scale                 # force still missing (N)
         k = w.contact_stiffness * w.contact_count              # N/m
         if k > 0.0:
             v = self.gain * df / (k * self.every * sim.dt)
