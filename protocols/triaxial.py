@@ -95,7 +95,8 @@ class Packing:
         ``config``: further ``TEST_KEYS`` of the consolidation."""
         import dataclasses
         loose = dataclasses.replace(self, material=dataclasses.replace(self.material, friction=float(friction)))
-        test = TriaxialTest({**config, "confining_pressure": float(pressure)}, packing=loose)
+        # a preparation: one rigid cylinder whatever boundary the tests will use
+        test = TriaxialTest({**config, "confining_pressure": float(pressure), "boundary": "cylinder"}, packing=loose)
         test.consolidate()
         sim = test.sim
         pos = sim.snapshot(what=("balls",))["balls"]["position"]
@@ -273,8 +274,10 @@ class TriaxialTest(Protocol):
             self.top_servo = self.top.servo(stress=p, area=self._area(), **kw)
             self.side_servo = self.side.servo(radial_stress=p, area=self._lateral_area(), **kw)
             self.lateral_servos = [self.side_servo]
+        # a linked specimen's table adds the links broken so far (-)
+        self.linked = bool(pk.bond_rules())
         self.COLUMNS = TriaxialTest.COLUMNS + [f"ring{i}_{q}" for i in range(len(self.rings or ()))
-                                               for q in ("radius", "sigma3")]
+                                               for q in ("radius", "sigma3")] + (["broken_links"] if self.linked else [])
         return sim
 
     def _height(self) -> float:
@@ -466,7 +469,8 @@ class TriaxialTest(Protocol):
         rings = []
         for radius, s3_ring in zip([w.radius for w in self.rings or ()], self.ring_stresses()):
             rings += [radius, s3_ring]
-        self.rows.append([sim.time, ea, ev, s1, s3, q, err, inertial, cn, lw1, lw3, h, r] + rings)
+        broken = [sim.bond_figures()["broken"]] if self.linked else []
+        self.rows.append([sim.time, ea, ev, s1, s3, q, err, inertial, cn, lw1, lw3, h, r] + rings + broken)
         if q > self.peak[0]:
             self.peak = (q, len(self.rows) - 1)
 
@@ -489,7 +493,7 @@ class TriaxialTest(Protocol):
         lw_q = row[col("lw_sigma1")] - row[col("lw_sigma3")]
         err = np.abs(t.column("confining_error"))
         inertial = t.column("inertial_number")
-        return {
+        out = {
             "confining_pressure": self.config["confining_pressure"],
             "peak_deviator_stress": row[col("deviator")],
             "axial_strain_at_peak": row[col("axial_strain")],
@@ -505,6 +509,22 @@ class TriaxialTest(Protocol):
             "links": bonds.get("count", 0), "broken_links": bonds.get("broken", 0),
             "broken_links_tension": bonds.get("broken_tension", 0), "broken_links_shear": bonds.get("broken_shear", 0),
         }
+        if self.rings is not None:
+            out["rings"] = self.ring_figures(t, k)
+        return out
+
+    def ring_figures(self, t: Table, k: int) -> list[dict]:
+        """Per ring, bottom first: its radius (m) and radial strain r/r0 − 1 (-, > 0 bulging)
+        at the peak (table row ``k``), its σ3 there (Pa) and its largest relative σ3 error
+        over the shearing (-)."""
+        s3 = self.config["confining_pressure"]
+        out = []
+        for i, r0 in enumerate(self.ring_r0):
+            radius, sigma3 = t.column(f"ring{i}_radius"), t.column(f"ring{i}_sigma3")
+            err = np.abs(sigma3 - s3) / s3 if s3 > 0 else np.zeros_like(sigma3)
+            out.append({"ring": i, "radius_at_peak": float(radius[k]), "radial_strain_at_peak": float(radius[k] / r0 - 1.0),
+                        "sigma3_at_peak": float(sigma3[k]), "sigma3_error_max": float(err.max())})
+        return out
 
     def tables(self, sim) -> dict[str, Table]:
         return {"test": self.table()}

@@ -230,7 +230,11 @@ def test_links_give_an_unconfined_strength_that_rises_with_their_strength(linked
     assert abs(s["cohesion"]) < 0.02 * q_dry
     q_u = {0: s["tests"][0]["peak_deviator_stress"]}
     for k in (1, 4):
-        f = TriaxialTest({"confining_pressure": 0.0, **SHEAR}, packing=_linked_packing(linked, k)).run().summary
+        res = TriaxialTest({"confining_pressure": 0.0, **SHEAR}, packing=_linked_packing(linked, k)).run()
+        f = res.summary
+        # the table's broken-link count never falls and ends at the summary's
+        broken = res.tables["test"].column("broken_links")
+        assert np.all(np.diff(broken) >= 0) and broken[-1] <= f["broken_links"]
         print(f"links x{k}: unconfined peak {f['peak_deviator_stress']:.4g} Pa, links broken {f['broken_links']} "
               f"({f['broken_links_tension']} tension, {f['broken_links_shear']} shear) of {f['links']}", flush=True)
         assert f["broken_links"] == f["broken_links_tension"] + f["broken_links_shear"] > 0

@@ -117,6 +117,15 @@ def test_rings_hold_sigma3_each_follow_the_platens_and_bulge(dense):
     assert np.all((pos[:, 2] > zb) & (pos[:, 2] < zt))
     grow = r[-1] - r[0]
     assert grow[1:3].mean() > 1.5 * max(grow[[0, 3]].mean(), 0.0)
+    # the summary's per-ring figures are the table's at the peak row
+    k = int(np.argmax(t.column("deviator")))
+    rings = res.summary["rings"]
+    assert [g["ring"] for g in rings] == [0, 1, 2, 3]
+    for i, g in enumerate(rings):
+        assert g["radius_at_peak"] == pytest.approx(r[k, i], rel=1e-12)
+        assert g["radial_strain_at_peak"] == pytest.approx(r[k, i] / test.ring_r0[i] - 1.0, rel=1e-9, abs=1e-15)
+        assert g["sigma3_at_peak"] == pytest.approx(s3[k, i], rel=1e-12)
+        assert g["sigma3_error_max"] == pytest.approx(np.abs(s3[:, i] / 1e5 - 1.0).max(), rel=1e-9)
 
 
 @pytest.mark.slow   # 30 s and 19 s; default run: two rings live in tests/test_viewer_triaxial.py
