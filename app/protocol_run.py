@@ -7,7 +7,6 @@ used when no CONFIG is given. A new protocol is one line here.
 from __future__ import annotations
 
 import os
-import sys
 
 #: protocol name → (module, document class, name of the embedded default config text)
 PROTOCOLS = {

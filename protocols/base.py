@@ -29,7 +29,6 @@ import json
 import math
 import os
 import re
-import time
 import tomllib
 from dataclasses import dataclass, field
 from typing import Callable, Iterable
@@ -39,7 +38,7 @@ import numpy as np
 from dem.errors import ConfigError
 from dem.scenefile import REQUIRED, Key, key_lines, validate_table
 
-__all__ = ["Key", "REQUIRED", "Protocol", "ProtocolResult", "Table", "StopCriterion", "Steps", "SimTime",
+__all__ = ["Key", "REQUIRED", "Protocol", "Series", "ProtocolResult", "Table", "StopCriterion", "Steps", "SimTime",
            "RecorderReaches", "When", "StageDone", "ContactsEnded", "line_plot"]
 
 
@@ -481,3 +480,50 @@ class Protocol:
         sim.finish_history()
         return ProtocolResult(self.name, dict(self.config), self.summarize(sim), Table.from_history(sim.history),
                               self.tables(sim), self.figures(sim), summary(sim), self.stopped_by)
+
+
+# ---------------------------------------------------------------------------------------
+# A series of tests on one specimen
+# ---------------------------------------------------------------------------------------
+
+class Series(Protocol):
+    """Several tests of one specimen, each on a fresh copy of it (a triaxial series over
+    confining pressures, a penetration study over indenter diameters). A subclass names
+    ``test_class`` (the single test's ``Protocol``, built as ``test_class(config,
+    packing=…)``), lists its tests in ``variants()`` and reports them in ``result()``.
+    ``packing``: the specimen (``protocols.triaxial.Packing``)."""
+
+    test_class: type = Protocol
+
+    def __init__(self, config: dict | None = None, packing=None, **overrides):
+        super().__init__(config, **overrides)
+        if packing is None:
+            raise ConfigError(f"{self.name}.specimen", None, f"a {self.name} series needs a specimen (Packing)")
+        self.packing = packing
+        self.tests: list[Protocol] = []
+        self.results: list[ProtocolResult] = []
+
+    def variants(self) -> list[tuple[dict, str]]:
+        """Each test's config and its label in progress messages (e.g. "σ3 = 0.1 MPa")."""
+        raise NotImplementedError
+
+    def run(self, progress=None, stop=None, chunk=None) -> ProtocolResult:
+        runs = self.variants()
+        for n, (config, label) in enumerate(runs):
+            test = self.test_class(config, packing=self.packing)
+
+            def each(done, total, message, n=n, label=label, test=test):
+                if progress is not None:
+                    progress(done, total, f"test {n + 1}/{len(runs)} ({label}, {test.stage}): {message}")
+            self.tests.append(test)
+            self.results.append(test.run(progress=each, chunk=chunk))
+        return self.result()
+
+    def run_figures(self) -> dict:
+        """The run's figures (result.json ``run``): the last test's, with the steps, wall time
+        (s) and simulated time (s) summed over the tests."""
+        run = dict(self.results[-1].run) if self.results else {}
+        for k in ("steps", "wall_time", "simulated_time"):
+            if all(k in r.run for r in self.results):
+                run[k] = sum(r.run[k] for r in self.results)
+        return run

@@ -50,7 +50,7 @@ import numpy as np
 
 from dem.errors import ConfigError
 
-from .base import Key, Protocol, ProtocolResult, StageDone, Table
+from .base import Key, Protocol, ProtocolResult, Series, StageDone, Table
 from .triaxial import Packing, SpecimenDocument
 
 __all__ = ["PenetrationTest", "PenetrationSeries", "PenetrationDocument", "TEST_KEYS", "SERIES_KEYS",
@@ -495,7 +495,7 @@ SERIES_KEYS = {
 _HEADLINE = ("peak_load", "penetration_strength", "indenter_diameter")
 
 
-class PenetrationSeries(Protocol):
+class PenetrationSeries(Series):
     """Penetration tests of one specimen with each indenter of ``indenter_diameters`` (or the
     one ``indenter_diameter``), each on a fresh copy of it. The summary's ``peak_load``,
     ``penetration_strength`` and ``indenter_diameter`` are the test with ``indenter_diameter``
@@ -503,15 +503,11 @@ class PenetrationSeries(Protocol):
 
     name = "penetration"
     keys = SERIES_KEYS
+    test_class = PenetrationTest
 
     def __init__(self, config: dict | None = None, packing: Packing | None = None, **overrides):
-        super().__init__(config, **overrides)
-        if packing is None:
-            raise ConfigError("penetration.specimen", None, "a penetration test needs a specimen (Packing)")
+        super().__init__(config, packing=packing, **overrides)
         check_specimen(self.config, packing)
-        self.packing = packing
-        self.tests: list[PenetrationTest] = []
-        self.results: list[ProtocolResult] = []
 
     def check(self, config: dict) -> None:
         ds = config["indenter_diameters"] or []
@@ -522,18 +518,9 @@ class PenetrationSeries(Protocol):
     def diameters(self) -> list[float]:
         return list(self.config["indenter_diameters"] or [self.config["indenter_diameter"]])
 
-    def run(self, progress=None, stop=None, chunk=None) -> ProtocolResult:
+    def variants(self) -> list[tuple[dict, str]]:
         base = {k: v for k, v in self.config.items() if k != "indenter_diameters"}
-        ds = self.diameters
-        for n, d in enumerate(ds):
-            test = PenetrationTest({**base, "indenter_diameter": d}, packing=self.packing)
-
-            def each(done, total, message, n=n, d=d, test=test):
-                if progress is not None:
-                    progress(done, total, f"test {n + 1}/{len(ds)} (D = {1e3 * d:.3g} mm, {test.stage}): {message}")
-            self.tests.append(test)
-            self.results.append(test.run(progress=each, chunk=chunk))
-        return self.result()
+        return [({**base, "indenter_diameter": d}, f"D = {1e3 * d:.3g} mm") for d in self.diameters]
 
     def result(self) -> ProtocolResult:
         tests = [r.summary for r in self.results]
@@ -552,11 +539,7 @@ class PenetrationSeries(Protocol):
         figures = {"load_penetration": _curve_plot(self.tests)}
         if len(tests) > 1:
             figures["strength_diameter"] = _study_plot(tests)
-        run = dict(self.results[-1].run) if self.results else {}
-        for k in ("steps", "wall_time", "simulated_time"):
-            if all(k in r.run for r in self.results):
-                run[k] = sum(r.run[k] for r in self.results)
-        return ProtocolResult(self.name, dict(self.config), summary, None, tables, figures, run,
+        return ProtocolResult(self.name, dict(self.config), summary, None, tables, figures, self.run_figures(),
                               "every indenter tested")
 
 

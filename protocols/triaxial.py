@@ -32,7 +32,7 @@ import numpy as np
 from dem.errors import ConfigError
 
 from . import mohr_coulomb, stress_strain
-from .base import Key, Protocol, ProtocolResult, StageDone, Table
+from .base import Key, Protocol, ProtocolResult, Series, StageDone, Table
 
 __all__ = ["Packing", "TriaxialTest", "TriaxialSeries", "TEST_KEYS", "SERIES_KEYS"]
 
@@ -571,21 +571,14 @@ SERIES_KEYS = {
 }
 
 
-class TriaxialSeries(Protocol):
+class TriaxialSeries(Series):
     """Triaxial tests of one specimen at several confining pressures, and the Mohr–Coulomb
     envelope of their peaks (c in Pa, φ in degrees). ``packing``: the specimen (``Packing``);
     every test starts from it afresh."""
 
     name = "triaxial"
     keys = SERIES_KEYS
-
-    def __init__(self, config: dict | None = None, packing: Packing | None = None, **overrides):
-        super().__init__(config, **overrides)
-        if packing is None:
-            raise ConfigError("triaxial.specimen", None, "a triaxial series needs a specimen (Packing)")
-        self.packing = packing
-        self.tests: list[TriaxialTest] = []
-        self.results: list[ProtocolResult] = []
+    test_class = TriaxialTest
 
     def check(self, config: dict) -> None:
         ps = config["confining_pressures"]
@@ -593,19 +586,9 @@ class TriaxialSeries(Protocol):
             raise ConfigError("triaxial.confining_pressures", ps,
                               "needs at least two different confining pressures ≥ 0 (Pa)")
 
-    def run(self, progress=None, stop=None, chunk=None) -> ProtocolResult:
+    def variants(self) -> list[tuple[dict, str]]:
         base = {k: v for k, v in self.config.items() if k != "confining_pressures"}
-        pressures = self.config["confining_pressures"]
-        for n, s3 in enumerate(pressures):
-            test = TriaxialTest({**base, "confining_pressure": s3}, packing=self.packing)
-
-            def each(done, total, message, n=n):
-                if progress is not None:
-                    progress(done, total, f"test {n + 1}/{len(pressures)} (σ3 = {s3 / 1e6:.3g} MPa, "
-                                          f"{test.stage}): {message}")
-            self.tests.append(test)
-            self.results.append(test.run(progress=each, chunk=chunk))
-        return self.result()
+        return [({**base, "confining_pressure": s3}, f"σ3 = {s3 / 1e6:.3g} MPa") for s3 in self.config["confining_pressures"]]
 
     def result(self) -> ProtocolResult:
         tests = [r.summary for r in self.results]
@@ -622,12 +605,8 @@ class TriaxialSeries(Protocol):
                    "mohr_circles": mohr_coulomb.mohr_circles_figure(
                        [t["confining_pressure"] for t in tests],
                        [t["confining_pressure"] + t["peak_deviator_stress"] for t in tests], env)}
-        run = dict(self.results[-1].run) if self.results else {}
-        for k in ("steps", "wall_time", "simulated_time"):
-            if all(k in r.run for r in self.results):
-                run[k] = sum(r.run[k] for r in self.results)
         self.envelope = env
-        return ProtocolResult(self.name, dict(self.config), summary, None, tables, figures, run,
+        return ProtocolResult(self.name, dict(self.config), summary, None, tables, figures, self.run_figures(),
                               "every confining pressure tested")
 
 
