@@ -56,8 +56,11 @@ def _run_protocol(args) -> int:
 def _print_triaxial(s: dict, out: str) -> None:
     """The series' figures as a laboratory reports them (MPa, degrees), on stdout."""
     for t in s["tests"]:
-        print(f"σ3 = {t['confining_pressure'] / 1e6:.3g} MPa: peak σ1−σ3 = {t['peak_deviator_stress'] / 1e6:.4g} MPa "
-              f"at εa = {100 * t['axial_strain_at_peak']:.2f} %, E50 = {t['e50'] / 1e6:.4g} MPa")
+        head = f"σ3 = {t['confining_pressure'] / 1e6:.3g} MPa: peak σ1−σ3 = {t['peak_deviator_stress'] / 1e6:.4g} MPa"
+        if t["e50"] is None:    # the curve never rose: the specimen cannot stand at this σ3
+            print(f"{head} (no strength: the deviator never rose above its start)")
+        else:
+            print(f"{head} at εa = {100 * t['axial_strain_at_peak']:.2f} %, E50 = {t['e50'] / 1e6:.4g} MPa")
     se = s.get("cohesion_se")
     print(f"Mohr–Coulomb: c = {s['cohesion'] / 1e6:.4g} MPa"
           + (f" ± {se / 1e6:.2g}" if se is not None else "")

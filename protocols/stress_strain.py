@@ -31,18 +31,20 @@ __all__ = ["CurveFigures", "analyse", "inertial_number"]
 @dataclass(frozen=True)
 class CurveFigures:
     """What one test reports: ``peak_deviator`` (Pa), ``axial_strain_at_peak`` (−),
-    ``e50`` (Pa), ``poisson_ratio`` (−), ``dilatancy_angle`` (degrees)."""
+    ``e50`` (Pa), ``poisson_ratio`` (−), ``dilatancy_angle`` (degrees). A curve that never
+    rises above its start (no strength) has a zero peak at zero strain, and None for the
+    modulus and the angles."""
     peak_deviator: float
     axial_strain_at_peak: float
-    e50: float
-    poisson_ratio: float
-    dilatancy_angle: float
+    e50: float | None
+    poisson_ratio: float | None
+    dilatancy_angle: float | None
 
     def as_dict(self) -> dict:
         """JSON-ready figures, with the laboratory's units (MPa) alongside SI."""
         out = asdict(self)
         out["peak_deviator_MPa"] = self.peak_deviator / 1e6
-        out["e50_MPa"] = self.e50 / 1e6
+        out["e50_MPa"] = None if self.e50 is None else self.e50 / 1e6
         return out
 
 
@@ -70,7 +72,10 @@ def analyse(axial_strain, deviator, volumetric_strain, dilatancy_window: float =
     k = int(np.argmax(q))
     q_peak = float(q[k])
     if q_peak <= 0.0:
-        raise ConfigError("stress_strain.deviator", q_peak, "the deviator stress never rises above its start")
+        # no strength: a specimen that cannot stand (a dry skeleton unconfined); a
+        # laboratory reports a zero peak, and a modulus or angle of nothing is no figure
+        return CurveFigures(peak_deviator=0.0, axial_strain_at_peak=0.0, e50=None, poisson_ratio=None,
+                            dilatancy_angle=None)
     half = 0.5 * q_peak
     j = int(np.argmax(q[: k + 1] >= half))      # first point at or above half the peak
     if j == 0:

@@ -60,9 +60,18 @@ def test_inertial_number():
 @pytest.mark.parametrize("curve", [
     ([0, 1e-3], [0, 1e5], [0, 0]),                               # too short
     ([0, 2e-3, 1e-3], [0, 1e5, 2e5], [0, 0, 0]),                # strain going back
-    ([0, 1e-3, 2e-3], [0, -1e5, -2e5], [0, 0, 0]),              # never loaded
 ])
 def test_bad_curves_are_named(curve):
     with pytest.raises(ConfigError) as err:
         ss.analyse(*curve)
     assert err.value.key.startswith("stress_strain.")
+
+
+def test_a_curve_that_never_rises_has_no_strength():
+    """A specimen that cannot stand (a dry skeleton unconfined): the deviator never rises
+    above its start, so the peak is 0 at 0 strain and the modulus and angles are no figures
+    (None, never NaN in a result file)."""
+    f = ss.analyse([0, 1e-3, 2e-3, 3e-3], [50.0, 20.0, -10.0, 0.0], [0, 1e-4, 2e-4, 3e-4])
+    assert f.peak_deviator == 0.0 and f.axial_strain_at_peak == 0.0
+    assert f.e50 is None and f.poisson_ratio is None and f.dilatancy_angle is None
+    assert f.as_dict()["e50_MPa"] is None
