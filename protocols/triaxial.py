@@ -11,7 +11,8 @@ platen (planes) and a rigid lateral cylinder whose radius follows a servo (PFC's
 2. **shearing**: the two platens approach each other at the constant axial strain rate ε̇
    (each at ε̇ h0 / 2, so the specimen's centre stays put) while the lateral servo holds σ3
    (an unconfined test moves the lateral wall away). It stops at ``max_axial_strain`` or
-   once the deviator stress has fallen ``post_peak_drop`` below its peak.
+   once the deviator stress has fallen ``post_peak_drop`` below its peak, but not before
+   ``min_axial_strain`` (a loose skeleton's first peak may give way to hardening).
 
 Stresses are read from the walls (σ1: the platens' mean force over πR², σ3: the lateral
 wall's radial force over 2πRh) and, independently, as the Love–Weber average over the
@@ -109,6 +110,16 @@ class Packing:
 # One test
 # ---------------------------------------------------------------------------------------
 
+def passed_peak(strain: float, q0: float, q: float, q_peak: float, strain_at_peak: float, drop: float,
+                min_strain: float) -> bool:
+    """Whether a test at axial strain ``strain`` (-) with deviator ``q`` (Pa; ``q0`` at the
+    start of shearing) is past its peak ``q_peak`` (Pa, at ``strain_at_peak``): at least
+    0.5 % axial strain beyond the peak and ``min_strain`` in all, and the rise of the
+    deviator since the start fallen by the fraction ``drop``."""
+    return (q_peak > q0 and strain >= max(strain_at_peak + 0.005, min_strain)
+            and q - q0 < (1.0 - drop) * (q_peak - q0))
+
+
 class _TestEnds(StageDone):
     """Reached when the test has finished shearing; its step bound is the consolidation's
     limit plus the shearing stage's length at the current time step (an upper bound, exact
@@ -163,6 +174,8 @@ TEST_KEYS = {
     "max_axial_strain": Key("float", 0.08, "-", "stop at this axial strain", min=0.0, min_open=True, max=0.5),
     "post_peak_drop": Key("float", 0.2, "-", "stop once σ1−σ3 has fallen this fraction below its peak",
                           min=0.0, min_open=True, max=1.0),
+    "min_axial_strain": Key("float", 0.02, "-", "no stop past a peak before this axial strain: a loose "
+                            "skeleton's first peak at a few tenths of a percent may give way to hardening", min=0.0),
     "seating_pressure": Key("float", 2.0e4, "Pa", "consolidation pressure of an unconfined test (σ3 = 0)",
                             min=0.0, min_open=True),
     "consolidation_tolerance": Key("float", 0.01, "-", "relative stress error of both servos (averaged "
@@ -438,12 +451,9 @@ class TriaxialTest(Protocol):
         if ea >= cfg["max_axial_strain"]:
             self.stage = "done"
             return
-        # past the peak: at least 0.5 % axial strain beyond it, and the rise of the deviator
-        # stress since the start of shearing fallen by post_peak_drop
         q_peak, k = self.peak
-        q0, q = self.rows[0][5], self.rows[-1][5]
-        if (q_peak > q0 and ea >= self.rows[k][1] + 0.005
-                and q - q0 < (1.0 - cfg["post_peak_drop"]) * (q_peak - q0)):
+        if passed_peak(ea, self.rows[0][5], self.rows[-1][5], q_peak, self.rows[k][1], cfg["post_peak_drop"],
+                       cfg["min_axial_strain"]):
             self.stage = "done"
 
     COLUMNS = ["time", "axial_strain", "volumetric_strain", "sigma1", "sigma3", "deviator", "confining_error",

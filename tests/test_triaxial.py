@@ -195,3 +195,16 @@ def test_the_top_platen_is_seated_on_the_highest_stone():
     assert packing_from_specimen(spec, STONE).height == pytest.approx(0.0225, abs=1e-9)
     spec["header"]["mould"]["height"] = 0.02
     assert packing_from_specimen(spec, STONE).height == pytest.approx(0.02, abs=1e-12)
+
+
+def test_a_first_peak_does_not_end_the_test_before_the_minimum_strain():
+    """The demo's loose skeleton peaked at εa = 0.26 % (61 kPa), fell 20 % by 0.76 % and then
+    hardened: the post-peak stop waits for min_axial_strain (2 %), then for 0.5 % past the
+    peak and the 20 % drop of the rise since the start."""
+    from protocols.triaxial import passed_peak
+    # (strain, q0, q, q_peak, strain at peak, drop, min strain)
+    assert not passed_peak(0.0076, 1e3, 0.45e5, 0.61e5, 0.0026, 0.2, 0.02)
+    assert passed_peak(0.0076, 1e3, 0.45e5, 0.61e5, 0.0026, 0.2, 0.0)
+    assert passed_peak(0.021, 1e3, 0.45e5, 0.61e5, 0.0026, 0.2, 0.02)
+    assert not passed_peak(0.021, 1e3, 0.5e5, 0.61e5, 0.0026, 0.2, 0.02)     # fell only 18 %
+    assert not passed_peak(0.03, 1e3, 0.3e5, 0.61e5, 0.027, 0.2, 0.02)       # 0.3 % past the peak
