@@ -5,6 +5,8 @@
   mastic run SCENE.toml --out DIR    run a scene file into a run directory
   mastic run triaxial [CONFIG] --out DIR   the virtual triaxial test series: c and φ
   mastic run penetration [CONFIG] --out DIR   the uniaxial penetration test: P, Rτ, failure mode
+  mastic run ... --vtk EVERY         also VTK frames for ParaView every EVERY steps (DIR/vtk)
+  mastic export RUN_DIR --vtk        a finished run's state as VTK files for ParaView
   mastic shape ...                   aggregate shape utility (params, make, fill)
   mastic bench throughput ...        engine benchmarks (figures and JSON, not tests)
   mastic view [SCENE] [--demo]       live browser viewer (viser), prints its local address
@@ -22,6 +24,9 @@ import warnings
 
 def _run(args) -> int:
     from .protocol_run import is_protocol
+    if args.vtk is not None:
+        from .export.vtk import check_every
+        check_every(args.vtk)      # before the scene file is read or Taichi starts
     if is_protocol(args.scene):
         return _run_protocol(args)
     if args.config is not None:
@@ -32,7 +37,7 @@ def _run(args) -> int:
     from .rundir import sigterm_raises
     from .runner import run_scene
     with sigterm_raises():
-        res = run_scene(scene, args.out, overwrite=args.overwrite, quiet=args.quiet, resume=args.resume)
+        res = run_scene(scene, args.out, overwrite=args.overwrite, quiet=args.quiet, resume=args.resume, vtk=args.vtk)
     print(f"{res['steps']} steps, {res['simulated_time']:.6g} s simulated in {res['wall_time']:.3g} s "
           f"({res['particle_steps_per_second']:.3g} particle-steps/s) -> {os.path.abspath(args.out)}")
     return 0
@@ -40,7 +45,7 @@ def _run(args) -> int:
 
 def _run_protocol(args) -> int:
     from .protocol_run import run_protocol
-    res = run_protocol(args.scene, args.config, args.out, overwrite=args.overwrite, quiet=args.quiet)
+    res = run_protocol(args.scene, args.config, args.out, overwrite=args.overwrite, quiet=args.quiet, vtk=args.vtk)
     if args.scene == "triaxial":
         _print_triaxial(res["summary"], args.out)
     elif args.scene == "penetration":
@@ -64,6 +69,16 @@ def _print_triaxial(s: dict, out: str) -> None:
           + f", φ = {s['friction_angle_deg']:.1f}°"
           + (f" ± {s['friction_angle_se_deg']:.1f}°" if s.get("friction_angle_se_deg") is not None else "")
           + f" (R² = {s['r2']:.3f}) -> {os.path.abspath(out)}")
+
+
+def _export(args) -> int:
+    from .export.vtk import FOLDER, export_run
+    got = export_run(args.run_dir)
+    folder = os.path.join(os.path.abspath(args.run_dir), FOLDER)
+    pvd = [n for n in got["files"] if n.endswith(".pvd")]
+    print(f"{', '.join(pvd)} -> {folder}"
+          + (f" (beside the run's own frames: {', '.join(got['frames'])})" if got["frames"] else ""))
+    return 0
 
 
 def _demo(args) -> int:
@@ -127,7 +142,17 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--resume", help="checkpoint.npz of an earlier run of the same scene to continue from")
     r.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--vtk", type=int, metavar="EVERY",
+                   help="write VTK frames for ParaView every EVERY steps (and at the start and end) into "
+                        "DIR/vtk: particles, clumps, walls, contacts, each with a .pvd time series")
     r.set_defaults(func=_run)
+    x = sub.add_parser("export", help="export a finished run directory (--vtk: VTK files for ParaView)",
+                       description="Write what a finished run directory holds (a scene run's checkpoint.npz, "
+                                   "a protocol run's specimen.npz) as VTK files for ParaView into RUN_DIR/vtk "
+                                   "(series final_*.pvd).")
+    x.add_argument("run_dir", metavar="RUN_DIR", help="run directory written by `mastic run`")
+    x.add_argument("--vtk", action="store_true", required=True, help="VTK files for ParaView (.vtu with .pvd)")
+    x.set_defaults(func=_export)
     d = sub.add_parser("demo", help="the small virtual triaxial test series (c and φ); --pour: a pour of spheres",
                        description="Without options: the embedded small virtual triaxial test (the default of "
                                    "`mastic run triaxial`): makes an AC-13 specimen, tests it at four confining "

@@ -6,6 +6,7 @@ used when no CONFIG is given. A new protocol is one line here.
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 
@@ -37,8 +38,11 @@ def load_document(name: str, config: str | None):
     return getattr(mod, cls)(load_toml(config), base_dir=os.path.dirname(os.path.abspath(config))), config
 
 
-def run_protocol(name: str, config: str | None, out: str, overwrite: bool = False, quiet: bool = False) -> dict:
-    """Run protocol ``name`` into run directory ``out``; returns result.json's figures."""
+def run_protocol(name: str, config: str | None, out: str, overwrite: bool = False, quiet: bool = False,
+                 vtk: int | None = None) -> dict:
+    """Run protocol ``name`` into run directory ``out``; returns result.json's figures.
+    ``vtk``: VTK frames for ParaView every so many steps of each simulation of the run (the
+    specimen, each test) into the run directory's ``vtk`` folder (``app.export.vtk``)."""
     from dem.rundir import check_target
     from .rundir import sigterm_raises
     from .runner import progress_bar
@@ -56,10 +60,28 @@ def run_protocol(name: str, config: str | None, out: str, overwrite: bool = Fals
             bar["update"], bar["close"] = progress_bar(f"{name}: {label}", quiet)
         if bar["update"] is not None:
             bar["update"](done, total if total is not None else max(done, 1))
-    with sigterm_raises():
+    frames = None
+    if vtk is not None:
+        from .export.vtk import check_every
+        vtk = check_every(vtk)
+    with sigterm_raises(), contextlib.ExitStack() as stack:
+        if vtk is not None:
+            # frames go to a hidden folder beside the run directory until it is written
+            import shutil
+            from dem import atomic
+            from protocols.base import observe_chunks
+            from .export.vtk import FOLDER, VtkFrames
+            target = os.path.abspath(out)
+            os.makedirs(os.path.dirname(target), exist_ok=True)
+            tmp = atomic.make_temp_dir(os.path.dirname(target), f".{os.path.basename(target)}.vtk-")
+            stack.callback(shutil.rmtree, tmp, ignore_errors=True)
+            frames = VtkFrames(os.path.join(tmp, FOLDER), vtk)
+            stack.enter_context(observe_chunks(frames.observe))
         try:
             res = doc.run(progress=progress)
         finally:
             bar["close"]()
+        if frames is not None:
+            res.folders[FOLDER] = frames.folder
         res.write(out, overwrite=overwrite, protect=protect)
     return res.result_json()

@@ -83,3 +83,26 @@ def make_temp_dir(parent: str, prefix: str) -> str:
     path = tempfile.mkdtemp(prefix=prefix, dir=parent)
     os.chmod(path, dir_mode())
     return path
+
+
+@contextlib.contextmanager
+def replacing_by_name(path: str | os.PathLike) -> Iterator[str]:
+    """For writers that take a file name, not a file object (meshio's VTK writer): yields
+    the name of a temporary file beside ``path``; on a clean exit of the block that file
+    is flushed to disk, given the umask's mode and moved over ``path``; on an exception it
+    is removed and ``path`` is left untouched."""
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    base, ext = os.path.splitext(os.path.basename(path))
+    fd, tmp = tempfile.mkstemp(prefix=f".{base}.", suffix=f".tmp{ext}", dir=folder)
+    os.close(fd)
+    try:
+        yield tmp
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.chmod(tmp, file_mode())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise

@@ -159,3 +159,20 @@ def stress(region: Region, position: np.ndarray, contacts: dict) -> np.ndarray:
         s += np.einsum("ka,kb->ab", pt[selj] - position[jj], -f[selj])
     s /= region.volume
     return 0.5 * (s + s.T)
+
+
+def ball_stress(position: np.ndarray, radius: np.ndarray, contacts: dict) -> np.ndarray:
+    """Each ball's own Love–Weber stress (N,3,3) in Pa, tension positive: the sum over its
+    contacts and bonds of (x_c − x_b) ⊗ f_c over the ball's volume 4/3 π r³, symmetrised
+    (a clump member: over its sphere's volume). The volume-weighted sum of these over the
+    balls of a region is ``stress`` of that region times its volume."""
+    n = len(radius)
+    i, j, f, pt = contacts["i"], contacts["j"], contacts["force"], contacts["point"]
+    s = np.zeros((n, 3, 3))
+    if len(i):
+        np.add.at(s, i, np.einsum("ka,kb->kab", pt - position[i], f))
+        on = j >= 0
+        jj = j[on]
+        np.add.at(s, jj, np.einsum("ka,kb->kab", pt[on] - position[jj], -f[on]))
+    s /= (4.0 / 3.0 * math.pi * np.asarray(radius, float) ** 3)[:, None, None]
+    return 0.5 * (s + s.transpose(0, 2, 1))

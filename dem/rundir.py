@@ -143,7 +143,7 @@ class RunDirectory:
         the target is checked again, as files may have arrived there during the run. Files
         beyond ``runstatus.RUN_FILES`` (plots, further tables) are listed in status.json's
         ``files``, so that a later ``overwrite`` knows them as this run's own."""
-        extra = sorted(n for n in os.listdir(self.tmp) if n not in runstatus.RUN_FILES)
+        extra = sorted(n for n in os.listdir(self.tmp) if n not in runstatus.RUN_FILES and n not in runstatus.RUN_FOLDERS)
         if extra:
             status.setdefault("files", extra)
         runstatus.write(self.tmp, "complete", **status)

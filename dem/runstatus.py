@@ -7,7 +7,8 @@ Every run directory holds a small ``status.json``::
 
 ``--overwrite`` replaces a folder only when this marker is there and every entry in it is
 a file a run writes (``RUN_FILES``, or a file the marker's ``files`` list names: a
-protocol's plots and tables); anything else is somebody's data and is never removed.
+protocol's plots and tables, or a ``RUN_FOLDERS`` folder of its VTK frames); anything
+else is somebody's data and is never removed.
 The ``status`` field has room for the states of a run in progress (running, interrupted,
 failed, with the last checkpoint) that later versions add; readers accept any state.
 """
@@ -25,6 +26,18 @@ NAME = "status.json"
 STATES = ("complete",)
 # every name a run may write into its directory; anything else marks a folder as not ours
 RUN_FILES = frozenset({NAME, "config.toml", "result.json", "history.csv", "checkpoint.npz"})
+# sub-folders a run may write, each with the file name endings it may hold (``--vtk``:
+# ParaView's frames and their indexes); a folder holding anything else is not ours
+RUN_FOLDERS = {"vtk": (".vtu", ".pvd")}
+
+
+def _own_folder(entry) -> bool:
+    """Whether ``entry`` (a ``DirEntry``) is a run's sub-folder holding only its files."""
+    ends = RUN_FOLDERS.get(entry.name)
+    if ends is None or not entry.is_dir(follow_symlinks=False):
+        return False
+    with os.scandir(entry.path) as it:
+        return all(e.is_file(follow_symlinks=False) and e.name.endswith(ends) for e in it)
 
 
 def record(status: str = "complete", **fields) -> dict:
@@ -61,6 +74,8 @@ def foreign_entries(folder: str) -> list[str]:
     own = RUN_FILES | {n for n in listed if isinstance(n, str)} if isinstance(listed, list) else RUN_FILES
     out = []
     for entry in os.scandir(folder):
+        if _own_folder(entry):
+            continue
         if entry.name not in own or not entry.is_file(follow_symlinks=False):
             out.append(entry.name)
     return sorted(out)

@@ -23,6 +23,7 @@ does, so a command line can validate a config first.
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -40,7 +41,7 @@ from dem.errors import ConfigError
 from dem.scenefile import REQUIRED, Key, key_lines, validate_table
 
 __all__ = ["Key", "REQUIRED", "Protocol", "ProtocolResult", "Table", "StopCriterion", "Steps", "SimTime",
-           "RecorderReaches", "When", "StageDone", "ContactsEnded", "line_plot"]
+           "RecorderReaches", "When", "StageDone", "ContactsEnded", "line_plot", "observe_chunks", "chunk_done"]
 
 
 # ---------------------------------------------------------------------------------------
@@ -252,7 +253,9 @@ class ProtocolResult:
     callable returning one, ``<name>.png``); run: the engine's figures (steps, simulated and
     wall time, particle-steps per second, versions; ``dem.rundir.summary``); stopped_by: the
     stop criterion that ended the run; files: further files (file name → a function that
-    writes it at the path it is given, such as a specimen's .npz).
+    writes it at the path it is given, such as a specimen's .npz); folders: further folders
+    written during the run (name in the run directory → the folder, moved in on writing:
+    ``--vtk``'s frames).
     """
     protocol: str
     config: dict
@@ -264,6 +267,7 @@ class ProtocolResult:
     stopped_by: str = ""
     files: dict[str, Callable[[str], object]] = field(default_factory=dict)
     document: dict | None = None
+    folders: dict[str, str] = field(default_factory=dict)
 
     def result_json(self) -> dict:
         return {"protocol": self.protocol, "stopped_by": self.stopped_by, "summary": self.summary, **self.run}
@@ -298,6 +302,8 @@ class ProtocolResult:
                 fig.savefig(rd.path(f"{name}.png"), format="png", dpi=110)
             for name in sorted(self.files):
                 self.files[name](rd.path(name))
+            for name in sorted(self.folders):
+                os.replace(self.folders[name], rd.path(_check_name(name, f"{self.protocol}.folders")))
             return rd.commit(command="protocol", protocol=self.protocol)
 
     @classmethod
@@ -353,6 +359,28 @@ def line_plot(table: Table, x: str, ys: list[str], xlabel: str, ylabel: str, tit
 # ---------------------------------------------------------------------------------------
 
 ProgressFn = Callable[[int, "int | None", str], None]
+
+#: the functions ``observe_chunks`` has registered, called as fn(protocol, sim, final)
+_CHUNK_OBSERVERS: list[Callable[["Protocol", object, bool], None]] = []
+
+
+@contextlib.contextmanager
+def observe_chunks(fn: Callable[["Protocol", object, bool], None]):
+    """Within the block, ``fn(protocol, sim, final)`` is called by every protocol's run
+    (a specimen, each test of a series): once before its first chunk, after each chunk of
+    steps and, with ``final`` true, when the run ends. A caller (``mastic run ... --vtk``)
+    writes frames through it without the protocols knowing of it."""
+    _CHUNK_OBSERVERS.append(fn)
+    try:
+        yield fn
+    finally:
+        _CHUNK_OBSERVERS.remove(fn)
+
+
+def chunk_done(protocol: "Protocol", sim, final: bool = False) -> None:
+    """Tell the observers (``observe_chunks``) that ``protocol`` has advanced ``sim``."""
+    for fn in list(_CHUNK_OBSERVERS):
+        fn(protocol, sim, final)
 
 
 class Protocol:
@@ -446,17 +474,20 @@ class Protocol:
         if chunk < 1:
             raise ConfigError(f"{self.name}.chunk", chunk, "must be an integer ≥ 1 (steps)")
         start = sim.step_count
+        chunk_done(self, sim)
         while True:
             hit = next((c for c in criteria if c.reached(sim)), None)
             if hit is not None:
                 break
             left = remaining_steps(sim, criteria)
             self.advance(sim, max(1, min(chunk, left)))
+            chunk_done(self, sim)
             if progress is not None:
                 left = remaining_steps(sim, criteria)
                 done = sim.step_count - start
                 progress(done, done + left, f"{self.name}: t = {sim.time:.4g} s")
         self.stopped_by = hit.description
+        chunk_done(self, sim, final=True)
         return self.result()
 
     # ---- results -----------------------------------------------------------------------

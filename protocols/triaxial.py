@@ -32,7 +32,7 @@ import numpy as np
 from dem.errors import ConfigError
 
 from . import mohr_coulomb, stress_strain
-from .base import Key, Protocol, ProtocolResult, StageDone, Table
+from .base import Key, Protocol, ProtocolResult, StageDone, Table, chunk_done
 
 __all__ = ["Packing", "TriaxialTest", "TriaxialSeries", "TEST_KEYS", "SERIES_KEYS"]
 
@@ -358,8 +358,10 @@ class TriaxialTest(Protocol):
         if self.sim is None:
             self.sim = self.build()
         start = self.sim.step_count
+        chunk_done(self, self.sim)
         while self.stage == "consolidate":
             self.advance(self.sim, self.chunk_steps)
+            chunk_done(self, self.sim)
             if progress is not None:
                 done = self.sim.step_count - start
                 progress(done, None, f"{self.name}: consolidating, t = {self.sim.time:.4g} s")
