@@ -32,12 +32,14 @@ RUN_FOLDERS = {"vtk": (".vtu", ".pvd")}
 
 
 def _own_folder(entry) -> bool:
-    """Whether ``entry`` (a ``DirEntry``) is a run's sub-folder holding only its files."""
+    """Whether ``entry`` (a ``DirEntry``) is a run's sub-folder holding only its files (a
+    run writes frames into it: an empty one is not a run's)."""
     ends = RUN_FOLDERS.get(entry.name)
     if ends is None or not entry.is_dir(follow_symlinks=False):
         return False
     with os.scandir(entry.path) as it:
-        return all(e.is_file(follow_symlinks=False) and e.name.endswith(ends) for e in it)
+        kinds = [e.is_file(follow_symlinks=False) and e.name.endswith(ends) for e in it]
+    return bool(kinds) and all(kinds)
 
 
 def record(status: str = "complete", **fields) -> dict:

@@ -266,6 +266,7 @@ def test_a_foreign_file_in_the_vtk_folder_makes_it_not_a_run_directory(tmp_path)
     from dem import runstatus
     runstatus.write(str(tmp_path))
     (tmp_path / "vtk").mkdir()
+    assert runstatus.foreign_entries(str(tmp_path)) == ["vtk"]       # a run writes frames into it
     (tmp_path / "vtk" / "particles.pvd").write_text("<VTKFile/>")
     assert runstatus.foreign_entries(str(tmp_path)) == []
     (tmp_path / "vtk" / "mine.xlsx").write_text("x")
