@@ -20,6 +20,7 @@ from app.export.vtk import KINDS, read_pvd, read_vtu
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TEMPLATE = os.path.join(ROOT, "assets", "templates", "stone_20v_d10mm.npz")
+MESH = os.path.join(ROOT, "assets", "meshes", "polyhedron_20v_d10mm.stl")
 EVERY, STEPS = 100, 300
 
 SCENE = f"""
@@ -68,6 +69,14 @@ name = "mould"
 axis = [0.0, 0.0, 1.0]
 radius = 0.03
 length = 0.04
+
+[[walls]]
+type = "mesh"
+name = "lid"
+file = "{MESH}"
+scale = 1.0e-3
+offset = [0.05, 0.0, 0.05]
+velocity = [0.0, 0.0, 0.1]
 
 [history]
 every = {EVERY}
@@ -192,6 +201,12 @@ def test_last_frame_matches_the_checkpointed_end_state(run_dir, final_sim):
     np.testing.assert_allclose(np.hypot(mould_pts[:, 0], mould_pts[:, 1]), 0.03, rtol=1e-12)
     assert mould_pts[:, 2].min() == pytest.approx(0.0, abs=1e-15) and mould_pts[:, 2].max() == pytest.approx(0.04)
     np.testing.assert_allclose(w.cell_data["force"][0][wall == 0][0], got["walls"]["force"][0], rtol=1e-12)
+    # the mesh as it is, moved by its velocity × the time
+    from dem.builder import load_triangles
+    tris = load_triangles(MESH, "mesh") * 1e-3 + [0.05, 0.0, 0.05] + [0.0, 0.0, 0.1 * sim.time]
+    lid = w.points[w.cells[0].data[wall == 2]]
+    np.testing.assert_allclose(lid, tris, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(w.cell_data["velocity"][0][wall == 2], [[0.0, 0.0, 0.1]] * len(tris), atol=1e-15)
 
 
 def _matrix(q):

@@ -56,8 +56,9 @@ class Mesh(WallKind):
         return total
 
     def reference(self, table, k):
-        # the viewer draws the triangles where they are and moves them by the displacement
-        return np.zeros(3)
+        # the triangles' centroid, where ``position`` starts: the viewer and the VTK export
+        # draw the triangles where they are and move them by the displacement from it
+        return np.asarray(table["mesh_origin"][k], float)
 
     def surface(self, table, k, lo, hi, radius=None):
         return drawing.triangles_mesh(table["mesh_triangles"][table["mesh_of_triangle"] == k])
