@@ -3,6 +3,7 @@
     python -m app.docs notebooks [NAME.ipynb ...]   run assets/notebooks/* and store their outputs
     python -m app.docs viewer [--out docs/images/viewer.png]       the live viewer page
     python -m app.docs demo-plot RUN_DIR [--out docs/images/demo_bed.png]   from ``mastic demo --pour``
+    python -m app.docs paraview RUN_DIR [--out docs/images/paraview.png]   a run's --vtk frames, drawn by VTK
 
 Needs the test extra (nbclient, Playwright) and Debian's chromium (``.ci/browser-setup.sh``).
 
@@ -266,12 +267,18 @@ def main(argv=None) -> int:
     d = sub.add_parser("demo-plot", help="plot of a mastic demo --pour run directory")
     d.add_argument("run_dir")
     d.add_argument("--out", default=os.path.join(IMAGES, "demo_bed.png"))
+    w = sub.add_parser("paraview", help="the last --vtk frame of a run directory drawn offscreen by VTK")
+    w.add_argument("run_dir")
+    w.add_argument("--out", default=os.path.join(IMAGES, "paraview.png"))
     a = p.parse_args(argv)
     if a.what == "notebooks":
         for path in store_notebooks(a.names):
             print(path)
     elif a.what == "viewer":
         print(viewer_screenshot(a.out, a.balls, a.duration))
+    elif a.what == "paraview":
+        from app.export.render import render_frames
+        print(render_frames(a.run_dir, a.out))
     else:
         print(demo_plot(a.run_dir, a.out))
     return 0
