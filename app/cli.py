@@ -34,6 +34,9 @@ def _run(args) -> int:
         raise ConfigError("config", args.config, f"only a protocol takes a config ({args.scene} is a scene file)")
     from dem import scenefile
     scene = scenefile.load(args.scene)   # a bad scene file fails here, before Taichi starts
+    if args.resume:
+        from dem.checkpoint import read_checkpoint
+        read_checkpoint(args.resume)     # and so does a bad checkpoint file
     from .rundir import sigterm_raises
     from .runner import run_scene
     with sigterm_raises():

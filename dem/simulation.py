@@ -6,7 +6,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
-import os
 import time as _time
 from typing import Callable
 
@@ -18,14 +17,11 @@ from .errors import CapacityError, ConfigError, NumericalError
 from .history import History, parse
 from .measure import Region, coordination_number, porosity, stress
 from .model import Model
+from .checkpoint import CHECKPOINT_KEYS, CHECKPOINT_VERSION, CHECKPOINT_WANT, read_checkpoint  # noqa: F401
 from .settings import Settings   # lives in a Taichi-free module so scene files validate without the engine
 from .timestep import critical_step
 from .walls.handle import WallSet
 
-CHECKPOINT_VERSION = 1
-# arrays looked for before the engine reads the rest (a file without them is not a checkpoint)
-CHECKPOINT_KEYS = ("meta_version", "meta_step", "meta_time", "meta_dt", "meta_energy0", "meta_fingerprint",
-                   "meta_history", "meta_history_columns", "n_pairs", "n_wall_entries")
 # what ``Simulation.snapshot`` can read
 READS = ("balls", "contacts", "clumps", "walls", "bonds")
 
@@ -728,24 +724,7 @@ class Simulation:
     def load_checkpoint(self, path: str) -> None:
         """Resume from a checkpoint written by ``save_checkpoint`` for the same scene.
         Anything else (a folder, a pickle, not a zip, other arrays) is a one-line ConfigError."""
-        want = "expected a checkpoint.npz written by `mastic run` or Simulation.save_checkpoint"
-        if not os.path.isfile(path):
-            raise ConfigError("checkpoint", str(path), ("is a folder" if os.path.isdir(path) else "no such file")
-                              + f"; {want}")
-        try:
-            # never unpickle (a file could run code); our handle, as np.load leaks its own
-            # when the file is not a zip
-            with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:
-                data = {k: z[k] for k in z.files}
-        except OSError as exc:
-            raise ConfigError("checkpoint", str(path), f"cannot be read ({exc.strerror or exc})") from None
-        except Exception:      # a pickle, a bare .npy, a broken zip, an object array inside
-            raise ConfigError("checkpoint", str(path), f"not a Mastic checkpoint; {want}") from None
-        missing = [k for k in CHECKPOINT_KEYS if k not in data]
-        if missing:
-            raise ConfigError("checkpoint", str(path), f"not a Mastic checkpoint (no {missing[0]}); {want}")
-        if int(data["meta_version"]) != CHECKPOINT_VERSION:
-            raise ConfigError("checkpoint", str(path), f"checkpoint version must be {CHECKPOINT_VERSION}")
+        data = read_checkpoint(path)
         if str(data["meta_fingerprint"]) != self.fingerprint():
             raise ConfigError("checkpoint", str(path), "was written for a different scene (balls, materials or walls differ)")
         need = int(data["n_pairs"]), int(data["n_wall_entries"])
@@ -760,7 +739,7 @@ class Simulation:
         try:
             self.engine.restore(data)
         except KeyError as exc:
-            raise ConfigError("checkpoint", str(path), f"incomplete Mastic checkpoint (no {exc}); {want}") from None
+            raise ConfigError("checkpoint", str(path), f"incomplete Mastic checkpoint (no {exc}); {CHECKPOINT_WANT}") from None
         self._reads.clear()
         self.step_count = int(data["meta_step"])
         self.time = float(data["meta_time"])

@@ -44,6 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dem.errors import ConfigError, MasticError
+from dem.npzfile import read_npz
 from dem.scenefile import Key, key_lines, validate_table
 from protocols.base import Protocol, ProtocolResult, Steps, Table, When, line_plot
 
@@ -817,16 +818,7 @@ def load_specimen(path: str) -> dict:
     Anything else (not a file, a pickle, another format or version) is a one-line
     ConfigError naming the file."""
     want = "expected a specimen.npz written by `mastic specimen make`"
-    if not os.path.isfile(path):
-        raise ConfigError("specimen", str(path), ("is a folder" if os.path.isdir(path) else "no such file")
-                          + f"; {want}")
-    try:
-        with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-    except OSError as exc:
-        raise ConfigError("specimen", str(path), f"cannot be read ({exc.strerror or exc})") from None
-    except Exception:       # a pickle, a bare .npy, a broken zip, an object array
-        raise ConfigError("specimen", str(path), f"not a Mastic specimen file; {want}") from None
+    arrays = read_npz(path, "specimen", "specimen file", want)
     if "header" not in arrays or arrays["header"].dtype.kind != "U":
         raise ConfigError("specimen", str(path), f"not a Mastic specimen file (no header); {want}")
     try:

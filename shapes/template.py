@@ -136,7 +136,8 @@ class ClumpTemplate:
         it is missing, corrupt or not a template."""
         path = Path(path)
         try:
-            with np.load(path, allow_pickle=False) as data:
+            # our own handle: np.load leaks its own when the file is not a zip (a cut one)
+            with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as data:
                 required = ["format", "version", "centres", "radii", "volume", "vertices", "faces"]
                 missing = [k for k in required if k not in data.files]
                 if missing or str(data["format"]) != FORMAT:

@@ -70,12 +70,18 @@ def load(path: str) -> Recording:
     try:
         inner = zstandard.ZstdDecompressor().decompress(raw[8:], max_output_size=size)
     except zstandard.ZstdError as exc:
-        raise ValueError(f"{path}: not a .viser recording ({exc})") from None
+        raise ValueError(f"{path}: not a .viser recording, or a truncated one ({exc})") from None
     n = int.from_bytes(inner[:8], "little")
-    meta = msgspec.msgpack.decode(inner[8:8 + n])
-    msgs = [(float(t), m) for t, m in meta["messages"]]
+    try:
+        meta = msgspec.msgpack.decode(inner[8:8 + n])
+        msgs = [(float(t), m) for t, m in meta["messages"]]
+        duration, version = float(meta["durationSeconds"]), str(meta.get("viserVersion", ""))
+    except (msgspec.DecodeError, KeyError, TypeError, ValueError, AttributeError):
+        # decoded, but not viser's recording layout (another program's zstd file, or a
+        # recording of a viser whose format differs)
+        raise ValueError(f"{path}: not a .viser recording (no messages and duration inside)") from None
     counts = Counter(m.get("type", "?") if isinstance(m, dict) else "?" for _, m in msgs)
-    return Recording(str(path), float(meta["durationSeconds"]), str(meta.get("viserVersion", "")), msgs, counts)
+    return Recording(str(path), duration, version, msgs, counts)
 
 
 def recording_html(path: str, dark_mode: bool = False) -> str:
