@@ -265,6 +265,24 @@ def test_export_refuses_what_is_not_a_run_directory(tmp_path, capsys):
     assert not (empty_run / "vtk").exists() and not (tmp_path / "vtk").exists()
 
 
+def test_export_of_a_protocol_run_writes_its_specimen(tmp_path):
+    """A protocol run directory without a checkpoint: its specimen.npz's stones."""
+    from app.export.vtk import export_run
+    from dem import runstatus
+    from protocols.specimen import FORMAT, FORMAT_VERSION, write_specimen
+    rng = np.random.default_rng(4)
+    data = {"header": {"format": FORMAT, "format_version": FORMAT_VERSION, "mastic": {"model": "none"}},
+            "position": rng.random((30, 3)) * 0.05, "radius": 0.001 + 0.002 * rng.random(30)}
+    write_specimen(str(tmp_path / "specimen.npz"), data)
+    runstatus.write(str(tmp_path), command="protocol", protocol="triaxial")
+    got = export_run(str(tmp_path))
+    assert got == {"files": ["final_particles.pvd", f"final_particles_{0:09d}.vtu"], "frames": []}
+    p = read_vtu(tmp_path / "vtk" / f"final_particles_{0:09d}.vtu")
+    np.testing.assert_array_equal(p.points, data["position"])
+    np.testing.assert_array_equal(p.point_data["radius"], data["radius"])
+    np.testing.assert_array_equal(p.point_data["stone"], np.arange(30))
+
+
 @pytest.mark.parametrize("every", ["0", "-2"])
 def test_vtk_every_must_be_positive(tmp_path, capsys, every):
     scene = tmp_path / "scene.toml"
@@ -353,3 +371,46 @@ class _StandIn:
 
     def __getattr__(self, name):
         return getattr(self._sim, name)
+
+
+def test_run_protocol_moves_its_frames_into_the_run_directory(tmp_path, monkeypatch, final_sim):
+    """`mastic run PROTOCOL --vtk N` (app.protocol_run): frames of each simulation the
+    document runs go to a hidden folder beside the run directory and into its vtk folder
+    when it is written; a run that fails leaves neither behind. (After the protocol test:
+    it goes on from where that one left the simulation.)"""
+    from app import protocol_run
+    from dem.errors import ConfigError
+    from protocols.base import Protocol, Steps
+
+    start = final_sim.step_count
+
+    class Onward(Protocol):
+        name = "onward"
+        chunk_steps = 100
+
+        def build(self):
+            return final_sim
+
+        def stop_criteria(self):
+            return [Steps(start + 200)]
+
+    class Document:
+        def __init__(self, fail=False):
+            self.fail = fail
+
+        def run(self, progress=None):
+            res = Onward().run()
+            if self.fail:
+                raise ConfigError("onward.fail", True, "fails on purpose after its run")
+            return res
+
+    monkeypatch.setitem(protocol_run.PROTOCOLS, "onward", ("", "", ""))
+    monkeypatch.setattr(protocol_run, "load_document", lambda name, config: (Document(), None))
+    out = tmp_path / "run"
+    assert main(["run", "onward", "--out", str(out), "--vtk", "100", "--quiet"]) == 0
+    listed = read_pvd(out / "vtk" / "onward-1_particles.pvd")
+    assert [f for _, f in listed] == [f"onward-1_particles_{s:09d}.vtu" for s in (start, start + 100, start + 200)]
+    assert sorted(os.listdir(tmp_path)) == ["run"]
+    monkeypatch.setattr(protocol_run, "load_document", lambda name, config: (Document(fail=True), None))
+    assert main(["run", "onward", "--out", str(tmp_path / "failed"), "--vtk", "100", "--quiet"]) == 2
+    assert sorted(os.listdir(tmp_path)) == ["run"]         # no frames left beside it
