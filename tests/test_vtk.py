@@ -322,24 +322,30 @@ def test_ball_stress_sums_to_the_region_stress():
                                rtol=1e-12, atol=1e-12)
 
 
-def test_protocol_runs_write_a_series_per_simulation(tmp_path, final_sim):
-    """observe_chunks reaches every protocol run: frames at the start, after the chunk that
-    passes each 100 steps and at the end; a simulation not seen before starts a new series
-    (``<protocol>-<n>_``); the result carries the frames into its run directory, which
-    stays a run directory for --overwrite. (Runs on: last in this file.)"""
-    from app.export.vtk import FOLDER, VtkFrames
-    from protocols.base import Protocol, Steps, observe_chunks
+def onward(sim, steps: int):
+    """A protocol that takes ``sim`` on to ``steps`` steps in all, in chunks of 100."""
+    from protocols.base import Protocol, Steps
 
     class Onward(Protocol):
         name = "onward"
         chunk_steps = 100
 
         def build(self):
-            return final_sim
+            return sim
 
         def stop_criteria(self):
-            return [Steps(STEPS + 250)]
+            return [Steps(steps)]
+    return Onward
 
+
+def test_protocol_runs_write_a_series_per_simulation(tmp_path, final_sim):
+    """observe_chunks reaches every protocol run: frames at the start, after the chunk that
+    passes each 100 steps and at the end; a simulation not seen before starts a new series
+    (``<protocol>-<n>_``); the result carries the frames into its run directory, which
+    stays a run directory for --overwrite. (Runs on: last in this file.)"""
+    from app.export.vtk import FOLDER, VtkFrames
+    from protocols.base import observe_chunks
+    Onward = onward(final_sim, STEPS + 250)
     frames = VtkFrames(str(tmp_path / "frames" / FOLDER), every=100)
     with observe_chunks(frames.observe):
         res = Onward().run()
@@ -380,19 +386,8 @@ def test_run_protocol_moves_its_frames_into_the_run_directory(tmp_path, monkeypa
     it goes on from where that one left the simulation.)"""
     from app import protocol_run
     from dem.errors import ConfigError
-    from protocols.base import Protocol, Steps
-
     start = final_sim.step_count
-
-    class Onward(Protocol):
-        name = "onward"
-        chunk_steps = 100
-
-        def build(self):
-            return final_sim
-
-        def stop_criteria(self):
-            return [Steps(start + 200)]
+    Onward = onward(final_sim, start + 200)
 
     class Document:
         def __init__(self, fail=False):
