@@ -281,6 +281,22 @@ def test_export_of_a_protocol_run_writes_its_specimen(tmp_path):
     np.testing.assert_array_equal(p.points, data["position"])
     np.testing.assert_array_equal(p.point_data["radius"], data["radius"])
     np.testing.assert_array_equal(p.point_data["stone"], np.arange(30))
+    # a clump specimen: each stone's template surface placed by its centroid, orientation, scale
+    from dem.clumps import as_template, quaternion_matrix
+    t = as_template(TEMPLATE)
+    q = rng.normal(size=(30, 4))
+    q /= np.linalg.norm(q, axis=1)[:, None]
+    data["header"]["particles"] = {"templates": [{"source": "stone_20v_d10mm.npz"}]}
+    data.update(orientation=q, scale=0.8 + 0.4 * rng.random(30), template=np.zeros(30, np.int64),
+                **{f"template0_{f}": np.asarray(getattr(t, f)) for f in ("centres", "radii", "volume",
+                                                                       "principal_moments", "vertices", "faces")})
+    write_specimen(str(tmp_path / "specimen.npz"), data)
+    assert "final_clumps.pvd" in export_run(str(tmp_path))["files"]
+    c = read_vtu(tmp_path / "vtk" / f"final_clumps_{0:09d}.vtu")
+    k = 7
+    mine = c.points[np.unique(c.cells[0].data[c.cell_data["clump"][0] == k])]
+    want = data["position"][k] + data["scale"][k] * t.vertices @ quaternion_matrix(q[k]).T
+    np.testing.assert_allclose(np.sort(mine, axis=0), np.sort(want, axis=0), rtol=1e-12, atol=1e-15)
 
 
 @pytest.mark.parametrize("every", ["0", "-2"])
