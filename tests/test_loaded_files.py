@@ -153,9 +153,9 @@ def test_cut_checkpoints_are_refused_before_taichi_starts(tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
-def recording_bytes() -> bytes:
+def recording_bytes(version: str = "1.0") -> bytes:
     """A recording in viser's layout: uncompressed size, then zstd of (meta length, msgpack meta)."""
-    meta = msgspec.msgpack.encode({"durationSeconds": 1.5, "viserVersion": "1.0",
+    meta = msgspec.msgpack.encode({"durationSeconds": 1.5, "viserVersion": version,
                                    "messages": [[0.1 * k, {"type": "SceneNodeMessage", "name": f"/n{k}",
                                                            "props": {}}] for k in range(60)]})
     inner = len(meta).to_bytes(8, "little") + meta
@@ -174,6 +174,9 @@ def test_cut_recordings_are_refused(tmp_path, capsys):
     inner = json.dumps({"hello": 1}).encode()
     foreign.write_bytes(len(inner).to_bytes(8, "little") + zstandard.ZstdCompressor().compress(inner))
     refused(["view", "--play", str(foreign)], capsys, ("not a .viser recording",))
+    older = tmp_path / "older.viser"
+    older.write_bytes(recording_bytes(version="0.2.7"))          # viser 1.x plays another format
+    refused(["view", "--play", str(older)], capsys, ("recorded with viser 0.2.7, older than",))
 
 
 def test_the_shared_npz_reader_never_unpickles(tmp_path):

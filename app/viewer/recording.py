@@ -80,8 +80,24 @@ def load(path: str) -> Recording:
         # decoded, but not viser's recording layout (another program's zstd file, or a
         # recording of a viser whose format differs)
         raise ValueError(f"{path}: not a .viser recording (no messages and duration inside)") from None
+    older = _older_major(version)
+    if older:
+        raise ValueError(f"{path}: recorded with viser {version}, older than this viewer's {older}, "
+                         "whose client plays another message format; record it again")
     counts = Counter(m.get("type", "?") if isinstance(m, dict) else "?" for _, m in msgs)
     return Recording(str(path), duration, version, msgs, counts)
+
+
+def _older_major(version: str) -> str | None:
+    """The installed viser's version when ``version`` (a recording's) is of an older major
+    release (its messages changed between major releases), else None; an unknown version
+    (none recorded, or not numbers) is not refused."""
+    import viser
+    try:
+        mine, theirs = int(str(viser.__version__).split(".")[0]), int(version.split(".")[0])
+    except (ValueError, AttributeError):
+        return None
+    return str(viser.__version__) if theirs < mine else None
 
 
 def recording_html(path: str, dark_mode: bool = False) -> str:
