@@ -9,6 +9,7 @@
   mastic bench throughput ...        engine benchmarks (figures and JSON, not tests)
   mastic view [SCENE] [--demo]       live browser viewer (viser), prints its local address
   mastic specimen gradation NAME     a gradation's sieve table and curve, mass per fraction
+  mastic sweep CONFIG --out DIR      a factor study on dask.distributed (or --study NAME)
 
 Bad input ends with one line on stderr naming the key, the value and what is allowed.
 """
@@ -148,6 +149,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_view(sub)
     from .specimen_cli import add_subcommand as add_specimen
     add_specimen(sub)
+    from .sweep_cli import add_subcommand as add_sweep
+    add_sweep(sub)
     return p
 
 

@@ -23,18 +23,31 @@ def is_protocol(name: str) -> bool:
 
 def load_document(name: str, config: str | None):
     """The protocol's document object from CONFIG (a TOML file) or its embedded default."""
-    import importlib
-    import tomllib
     from dem.errors import ConfigError
     from dem.scenefile import load_toml
-    module, cls, default = PROTOCOLS[name]
-    mod = importlib.import_module(module)
     if config is None:
-        return getattr(mod, cls)(tomllib.loads(getattr(mod, default))), None
+        return make_document(PROTOCOLS[name], default_document(name)), None
     if not os.path.isfile(config):
         raise ConfigError("config", config, ("is a folder" if os.path.isdir(config) else "no such file")
                           + f"; expected a {name} config (TOML)")
-    return getattr(mod, cls)(load_toml(config), base_dir=os.path.dirname(os.path.abspath(config))), config
+    return make_document(PROTOCOLS[name], load_toml(config), os.path.dirname(os.path.abspath(config))), config
+
+
+def default_document(name: str) -> dict:
+    """Protocol ``name``'s embedded default config, parsed."""
+    import importlib
+    import tomllib
+    module, _, default = PROTOCOLS[name]
+    return tomllib.loads(getattr(importlib.import_module(module), default))
+
+
+def make_document(entry, doc: dict, base_dir: str | None = None):
+    """The document object of the PROTOCOLS ``entry`` (module, class, default) for the
+    parsed config ``doc`` (validated on construction), its relative file names read from
+    ``base_dir`` (a sweep's runs make theirs this way)."""
+    import importlib
+    module, cls = entry[0], entry[1]
+    return getattr(importlib.import_module(module), cls)(doc, base_dir=base_dir)
 
 
 def run_protocol(name: str, config: str | None, out: str, overwrite: bool = False, quiet: bool = False) -> dict:

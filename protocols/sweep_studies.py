@@ -1,0 +1,143 @@
+"""The built-in factor studies of `mastic sweep --study NAME` (the book's chapter 5).
+
+Each study is a sweep config (``[sweep]`` and ``[[factors]]``) and its base config, in two
+sizes: ``full`` (the chapter's study: AC-13 triaxial specimens of the embedded default's
+size, several levels, replicate seeds) and ``small`` (the same factors at two levels on a
+cheap specimen: a Ø40 × 40 mm AC-13 specimen of about 60 soft stones above 4.75 mm, tested
+at two confining pressures to 2 % axial strain; what CI runs end to end).
+"""
+from __future__ import annotations
+
+import copy
+import tomllib
+
+from dem.errors import ConfigError
+
+__all__ = ["STUDIES", "study"]
+
+#: a cheap triaxial: ~60 stones (E = 0.5 GPa: a larger time step), σ3 = 50 and 200 kPa
+SMALL_TRIAXIAL = """
+[specimen]
+seed = 1
+[specimen.mould]
+diameter = 0.040
+height = 0.040
+[specimen.gradation]
+name = "AC-13"
+cut_size = 0.00475
+[specimen.particles]
+youngs_modulus = 5.0e8
+[triaxial]
+confining_pressures = [5.0e4, 2.0e5]
+max_axial_strain = 0.02
+inertial_number = 2.0e-3
+"""
+
+#: the chapter's triaxial: the embedded default of `mastic run triaxial` (Ø60 × 60 mm AC-13,
+#: σ3 = 0, 0.1, 0.2, 0.4 MPa, to 4 % axial strain)
+FULL_TRIAXIAL = """
+[specimen]
+seed = 1
+[specimen.mould]
+diameter = 0.060
+height = 0.060
+[specimen.gradation]
+name = "AC-13"
+cut_size = 0.00475
+[triaxial]
+confining_pressures = [0.0, 1.0e5, 2.0e5, 4.0e5]
+max_axial_strain = 0.04
+inertial_number = 8.0e-4
+"""
+
+BURGERS = {"model": "burgers"}
+
+SHAPES = [{"shape": "sphere"}, {"shape": "ellipsoid", "elongation": 0.7, "flatness": 0.7},
+          {"shape": "polyhedron", "n_vertices": 20}, {"shape": "polyhedron", "n_vertices": 8}]
+SHAPE_LABELS = ["sphere", "ellipsoid", "polyhedron-20", "polyhedron-8"]
+
+
+def _factor(path: str, name: str, small: list, full: list, labels: tuple[list, list] | None = None) -> dict:
+    return {"path": path, "name": name, "values": {"small": small, "full": full},
+            **({"labels": {"small": labels[0], "full": labels[1]}} if labels else {})}
+
+
+#: study name → protocol, base config texts (small, full), factors, [sweep] keys (small, full), what it asks
+STUDIES = {
+    "mastic-parameters": {
+        "protocol": "triaxial", "base": (SMALL_TRIAXIAL, FULL_TRIAXIAL), "mastic": True,
+        "factors": [_factor("specimen.mastic.modulus", "maxwell_modulus", [5.0e7, 2.0e8], [2.5e7, 5.0e7, 1.0e8, 2.0e8]),
+                    _factor("specimen.mastic.maxwell_viscosity", "maxwell_viscosity", [1.0e8, 1.0e9],
+                            [1.0e8, 1.0e9, 1.0e10])],
+        "sweep": ({}, {"replicates": 2}),
+        "doc": "Burgers mastic: Maxwell stiffness Em and viscosity ηm against c and φ",
+    },
+    "friction": {
+        "protocol": "triaxial", "base": (SMALL_TRIAXIAL, FULL_TRIAXIAL),
+        "factors": [_factor("materials.aggregate.friction", "friction", [0.2, 0.8], [0.1, 0.3, 0.5, 0.7, 0.9])],
+        "sweep": ({}, {"replicates": 2}),
+        "doc": "stone–stone friction coefficient μ against c and φ",
+    },
+    "confinement": {
+        "protocol": "triaxial", "base": (SMALL_TRIAXIAL, FULL_TRIAXIAL),
+        "factors": [_factor("triaxial.confining_pressures", "confining_pressure_MPa",
+                            [[0.0, 5.0e4], [0.0, 2.0e5]], [[0.0, 1.0e5], [0.0, 2.0e5], [0.0, 4.0e5], [0.0, 8.0e5]],
+                            (["0.05", "0.2"], ["0.1", "0.2", "0.4", "0.8"]))],
+        "sweep": ({"responses": ["tests.1.peak_deviator_stress", "tests.1.axial_strain_at_peak"]},
+                  {"replicates": 2, "responses": ["tests.1.peak_deviator_stress", "tests.1.axial_strain_at_peak"]}),
+        "doc": "confining pressure σ3 against the peak deviator stress (each run: σ3 = 0 and the level)",
+    },
+    "shape": {
+        "protocol": "triaxial", "base": (SMALL_TRIAXIAL, FULL_TRIAXIAL),
+        "factors": [_factor("specimen.particles", "shape", SHAPES[::3], SHAPES, (SHAPE_LABELS[::3], SHAPE_LABELS))],
+        "sweep": ({}, {"replicates": 2}),
+        "doc": "stone shape (sphere, ellipsoid, polyhedra of 20 and 8 vertices: rounder to more angular) against c and φ",
+    },
+    "gradation": {
+        "protocol": "triaxial", "base": (SMALL_TRIAXIAL, FULL_TRIAXIAL),
+        "factors": [_factor("specimen.gradation.name", "gradation", ["AC-13", "SMA-13"], ["AC-13", "AC-16", "SMA-13"])],
+        "sweep": ({}, {"replicates": 2}),
+        "doc": "skeleton gradation (AC-13, AC-16, SMA-13) against c and φ",
+    },
+    "indenter": {
+        "protocol": "penetration", "base": (None, None),
+        "factors": [_factor("penetration.indenter_diameter", "indenter_diameter", [0.015, 0.025],
+                            [0.010, 0.015, 0.020, 0.025, 0.030])],
+        "sweep": ({}, {"replicates": 2}),
+        "doc": "indenter diameter D of the penetration test against Rτ and the peak load",
+    },
+    "binder-segregation": {
+        "protocol": "pile", "base": (None, None),
+        "factors": [_factor("pile.binder_content_percent", "binder_content_percent", [4.0, 6.0], [3.5, 4.5, 5.5, 6.5])],
+        "sweep": ({}, {"replicates": 2}),
+        "doc": "binder content of the segregation pile test against its segregation index",
+    },
+}
+
+SIZES = ("small", "full")
+
+
+def study(name: str, size: str, available) -> tuple[dict, dict | None]:
+    """The sweep config (a dict) of study ``name`` at ``size`` and its base config (a dict;
+    None: the protocol's embedded default). ``available``: the protocols a sweep can run."""
+    if name not in STUDIES:
+        raise ConfigError("--study", name, "allowed: " + ", ".join(STUDIES))
+    if size not in SIZES:
+        raise ConfigError("--size", size, "allowed: " + ", ".join(SIZES))
+    s = STUDIES[name]
+    if s["protocol"] not in available:
+        raise ConfigError("--study", name, f"not available: it needs the {s['protocol']} protocol, which this "
+                          "version of Mastic does not have")
+    k = SIZES.index(size)
+    text = s["base"][k]
+    base = None if text is None else tomllib.loads(text)
+    if base is not None and s.get("mastic"):
+        base["specimen"]["mastic"] = copy.deepcopy(BURGERS)
+    factors = []
+    for f in s["factors"]:
+        out = {"path": f["path"], "name": f["name"], "values": copy.deepcopy(f["values"][size])}
+        if "labels" in f:
+            out["labels"] = list(f["labels"][size])
+        factors.append(out)
+    return {"sweep": {"protocol": s["protocol"], "design": "grid", **copy.deepcopy(s["sweep"][k])},
+            "factors": factors}, base

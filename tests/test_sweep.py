@@ -1,0 +1,336 @@
+"""Factor studies on dask.distributed (protocols/sweep*.py, app/sweep_*.py).
+
+The mechanics run on a cheap synthetic protocol (tests/sweep_synthetic.py: pure numpy,
+y = 10 a + b + 0.1 c + 0.01 ε): a 2-worker LocalCluster gives per run what the run gives
+made alone; a worker killed during the sweep loses no run and duplicates none; a rerun
+runs nothing; the analysis ranks first the factor built to dominate, by its analytic SRC
+and Sobol indices; an external `dask scheduler` / `dask worker` pair gives the same table.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("distributed")
+pytest.importorskip("SALib")
+
+import sweep_synthetic as syn  # noqa: E402  (tests/ is on the path)
+from dem.errors import ConfigError, MasticError  # noqa: E402
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+@pytest.fixture(autouse=True)
+def synthetic_registered(monkeypatch):
+    """The synthetic protocol in the PROTOCOLS table, for these tests only."""
+    from app import protocol_run
+    monkeypatch.setitem(protocol_run.PROTOCOLS, "synthetic", syn.ENTRY)
+
+
+def _sweep(design="grid", factors=None, **sweep):
+    """A synthetic sweep (protocols.sweep.Sweep) of the given design and factors."""
+    from app.sweep_task import base_document, entries
+    from protocols.sweep import sweep_from_dict
+    factors = factors or [{"path": "synthetic.a", "values": [0.0, 0.5, 1.0]},
+                          {"path": "synthetic.b", "values": [0.0, 1.0]}]
+    doc = {"sweep": {"protocol": "synthetic", "design": design, "seed_key": "synthetic.seed", **sweep},
+           "factors": factors}
+    return sweep_from_dict(doc, HERE, entries(), base_document)
+
+
+def _alone(sweep, run) -> float:
+    """y of ``run`` made one by one, outside Dask."""
+    return syn.SyntheticDocument(sweep.document(run)).run().summary["y"]
+
+
+def _expected(sweep, run) -> float:
+    d = sweep.document(run)["synthetic"]
+    return syn.response(d.get("a", 0.5), d.get("b", 0.5), d.get("c", 0.5), d["seed"])
+
+
+def _cluster(processes: bool):
+    """A LocalCluster of two workers, one thread each: threads in this process (the cheap
+    one) or worker processes (as `mastic sweep` makes); yields its client."""
+    from distributed import Client, LocalCluster
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=processes, dashboard_address=":0")
+    client = Client(cluster)
+    yield client
+    client.close()
+    cluster.close()
+
+
+@pytest.fixture(scope="module")
+def threads_client():
+    yield from _cluster(False)
+
+
+@pytest.fixture(scope="module")
+def process_client():
+    yield from _cluster(True)
+
+
+def _run(sweep, out, client, plots=False):
+    from app.sweep_cli import run_sweep
+    return run_sweep(sweep, str(out), client, quiet=True, plots=plots)
+
+
+def test_two_process_workers_give_each_run_what_it_gives_alone(tmp_path, process_client):
+    """6 design points × 2 seeds on two worker processes: every row's y equals the same run
+    made alone (same seed) to 1e-12, each run id once, both workers used."""
+    sweep = _sweep(replicates=2)
+    table, _, outcomes = _run(sweep, tmp_path / "s", process_client)
+    assert len(table) == 12 and table["run"].is_unique and set(table["status"]) == {"complete"}
+    for run, y in zip(sweep.runs, table["y"]):
+        assert y == pytest.approx(_alone(sweep, run), abs=1e-12)
+    assert len({o["worker"] for o in outcomes.values()}) == 2
+    assert os.path.isfile(tmp_path / "s" / "results.parquet")
+    import pandas as pd
+    back = pd.read_parquet(tmp_path / "s" / "results.parquet")
+    np.testing.assert_allclose(back["y"].to_numpy(), table["y"].to_numpy(), rtol=0, atol=0)
+
+
+def test_killed_worker_loses_no_run_and_duplicates_none(tmp_path):
+    """SIGKILL one of two worker processes while it runs a run: every run ends complete
+    exactly once with its own y, and the run the dead worker held was made by another."""
+    from distributed import Client, LocalCluster
+    from app.sweep_cli import run_sweep
+    sweep = _sweep(factors=[{"path": "synthetic.a", "values": [0.1 * k for k in range(8)]},
+                            {"path": "synthetic.duration", "values": [0.4]}])
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
+    client = Client(cluster)
+    killed = {}
+
+    def kill_one():
+        while True:
+            busy = {w: ts for w, ts in client.processing().items() if ts}
+            if busy and any(os.path.isdir(tmp_path / "s" / "runs" / r.id) for r in sweep.runs):
+                addr = sorted(busy)[0]
+                pid = client.run(os.getpid, workers=[addr])[addr]
+                killed.update(pid=pid, tasks=list(busy[addr]))
+                os.kill(pid, signal.SIGKILL)
+                return
+            time.sleep(0.05)
+    try:
+        t = threading.Thread(target=kill_one, daemon=True)
+        t.start()
+        table, _, outcomes = run_sweep(sweep, str(tmp_path / "s"), client, quiet=True, plots=False)
+        t.join(timeout=5)
+    finally:
+        client.close()
+        cluster.close()
+    assert killed, "no worker was killed during the sweep"
+    assert len(table) == 8 and table["run"].is_unique and set(table["status"]) == {"complete"}
+    for run, y in zip(sweep.runs, table["y"]):
+        assert y == pytest.approx(_expected(sweep, run), abs=1e-12)
+    lost = [k.split("-")[-2] for k in killed["tasks"]]
+    assert lost and all(not outcomes[r]["worker"].endswith(f":{killed['pid']}") for r in lost)
+    assert sorted(os.listdir(tmp_path / "s" / "runs")) == sorted([r.id for r in sweep.runs]
+                                                                 + [f"{r.id}.json" for r in sweep.runs])
+
+
+def test_rerun_runs_nothing_and_retries_failed_runs(tmp_path, threads_client):
+    """A finished sweep rerun makes no run; a failed run is recorded (its one-line error),
+    does not stop the others and is the only one a rerun makes again."""
+    sweep = _sweep()
+    out = tmp_path / "s"
+    first, _, made = _run(sweep, out, threads_client)
+    assert len(made) == 6
+    again, _, made = _run(sweep, out, threads_client)
+    assert made == {} and again.drop(columns="wall_time").equals(first.drop(columns="wall_time"))
+
+    failing = _sweep(factors=[{"path": "synthetic.a", "values": [0.0, 1.0]},
+                              {"path": "synthetic.fail", "values": [False, True]}])
+    table, _, made = _run(failing, tmp_path / "f", threads_client)
+    assert list(table["status"]) == ["complete", "failed", "complete", "failed"]
+    assert all("the synthetic run failed as asked" in e and "\n" not in e for e in table["error"][table["fail"] == "true"])
+    assert table["y"][table["status"] == "complete"].notna().all()
+    _, _, made = _run(failing, tmp_path / "f", threads_client)
+    assert sorted(made) == ["0002", "0004"]
+
+
+def test_sensitivity_ranks_the_dominant_factor_src(tmp_path, threads_client):
+    """LHS of 40 points over a, b, c ∈ [0, 1]: SRCs 0.995, 0.0995, 0.00995 (analytic, ± 0.05)
+    and a ranked first; R² ≈ 1 (a linear response, ± 0.001)."""
+    sweep = _sweep("lhs", [{"path": f"synthetic.{k}", "range": [0.0, 1.0]} for k in "abc"], samples=40)
+    _, sens, _ = _run(sweep, tmp_path / "s", threads_client, plots=True)
+    y = sens[sens["response"] == "y"].set_index("factor")
+    norm = np.sqrt(sum(v * v for v in syn.COEFFICIENTS.values()))
+    for k, c in syn.COEFFICIENTS.items():
+        assert y.loc[k, "src"] == pytest.approx(c / norm, abs=0.05)
+    assert y.loc["a", "rank"] == 1 and y.loc["b", "rank"] == 2
+    assert y["r2"].iloc[0] == pytest.approx(1.0, abs=1e-3)
+    for name in ("sensitivity.png", "sensitivity.csv", "main_effects_y.png", "interaction_y.png"):
+        assert os.path.getsize(tmp_path / "s" / name) > 0
+
+
+def test_sensitivity_ranks_the_dominant_factor_sobol(tmp_path, threads_client):
+    """Saltelli design, N = 64 (320 runs): Sobol S1 and ST of a ≈ 0.990, of b ≈ 0.0099
+    (analytic c_i²/Σc², ± 0.1) and a ranked first."""
+    sweep = _sweep("saltelli", [{"path": f"synthetic.{k}", "range": [0.0, 1.0]} for k in "abc"], samples=64)
+    assert len(sweep.runs) == 64 * (3 + 2)
+    _, sens, _ = _run(sweep, tmp_path / "s", threads_client)
+    y = sens[sens["response"] == "y"].set_index("factor")
+    total = sum(v * v for v in syn.COEFFICIENTS.values())
+    for k, c in syn.COEFFICIENTS.items():
+        assert y.loc[k, "S1"] == pytest.approx(c * c / total, abs=0.1)
+        assert y.loc[k, "ST"] == pytest.approx(c * c / total, abs=0.1)
+    assert y.loc["a", "rank"] == 1
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.slow
+def test_external_scheduler_gives_the_local_cluster_table(tmp_path, threads_client):
+    """`dask scheduler` and `dask worker` started here: the sweep sent to --scheduler gives
+    the LocalCluster's table (same rows, y to 1e-12)."""
+    from distributed import Client
+    port = _free_port()
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([ROOT, HERE, os.environ.get("PYTHONPATH", "")])}
+    dask = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
+    sched = subprocess.Popen(dask + ["--host", "127.0.0.1", "--port", str(port), "--no-dashboard"], env=env,
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", f"tcp://127.0.0.1:{port}",
+                               "--nworkers", "2", "--nthreads", "1", "--no-dashboard"], env=env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        from app.sweep_cli import client_for
+        deadline = time.time() + 60
+        while True:
+            try:
+                client, cluster = client_for(f"tcp://127.0.0.1:{port}", None)
+                break
+            except ConfigError:
+                if time.time() > deadline:
+                    raise
+                time.sleep(0.5)
+        assert cluster is None
+        client.wait_for_workers(2, timeout=60)
+        sweep = _sweep(replicates=2)
+        remote, _, outcomes = _run(sweep, tmp_path / "remote", client)
+        client.close()
+        local, _, _ = _run(sweep, tmp_path / "local", threads_client)
+        cols = ["run", "a", "b", "seed", "status"]
+        assert remote[cols].equals(local[cols])
+        np.testing.assert_allclose(remote["y"], local["y"], rtol=0, atol=1e-12)
+        assert all(o["worker"].split(":")[1] not in (str(os.getpid()),) for o in outcomes.values())
+    finally:
+        for p in (worker, sched):
+            p.send_signal(signal.SIGTERM)
+        for p in (worker, sched):
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+def test_cli_synthetic_sweep_json_on_stdout(tmp_path, capsys):
+    """`mastic sweep CONFIG --out DIR --workers 1 --json`: the table alone on stdout (JSON,
+    one record per run, y as the run gives it), messages on stderr."""
+    from app.cli import main
+    cfg = tmp_path / "sweep.toml"
+    cfg.write_text('[sweep]\nprotocol = "synthetic"\nseed_key = "synthetic.seed"\n'
+                   '[[factors]]\npath = "synthetic.a"\nvalues = [0.0, 1.0]\n')
+    assert main(["sweep", str(cfg), "--out", str(tmp_path / "s"), "--workers", "1", "--json", "--quiet"]) == 0
+    out, err = capsys.readouterr()
+    rows = json.loads(out)
+    assert [r["status"] for r in rows] == ["complete", "complete"]
+    assert [r["y"] for r in rows] == pytest.approx([syn.response(a, 0.5, 0.5, 1) for a in (0.0, 1.0)], abs=1e-12)
+    assert "Dask dashboard" in err and "most influential" in err
+
+
+@pytest.mark.parametrize("factors, sweep, key, words", [
+    ([{"path": "synthetic.d", "values": [1.0]}], {}, "factors.d (path synthetic.d)",
+     "synthetic.d = 1.0: unknown key; allowed: a, b, c, seed, duration, fail"),
+    ([{"path": "synthetic.a.x", "values": [1.0]}], {}, "factors.x (path synthetic.a.x)", "synthetic.a = "),
+    ([{"path": "synthetic.a", "values": [0.0, 1.0]}, {"path": "synthetic.b", "values": [1.0]}],
+     {"design": "list"}, "factors", "every factor needs as many values"),
+    ([{"path": "synthetic.a", "values": [0.0]}], {"design": "lhs", "samples": 8}, "factors[0].values",
+     "give range = [low, high]"),
+    ([{"path": "synthetic.a", "range": [1.0, 0.0]}], {"design": "lhs", "samples": 8}, "factors[0].range",
+     "low < high"),
+    ([{"path": "synthetic.a", "values": [0.0]}], {"design": "random"}, "sweep.design", "grid, list, lhs, saltelli"),
+    ([{"path": "synthetic.a", "values": [0.0], "step": 1}], {}, "factors[0].step", "allowed: path, name"),
+])
+def test_config_errors_are_one_line(factors, sweep, key, words):
+    """A bad sweep config is one ConfigError line naming the key (the factor's path) and
+    what is allowed."""
+    from app.sweep_cli import check_levels
+    from app.sweep_task import entries
+    with pytest.raises(ConfigError) as exc:
+        s = _sweep(factors=factors, **{"design": "grid", **sweep})
+        check_levels(s, entries()["synthetic"])
+    msg = str(exc.value)
+    assert msg.startswith(key) and words in msg and "\n" not in msg
+
+
+def test_cli_bad_path_and_missing_extra_are_one_line(tmp_path, monkeypatch, capsys):
+    """`mastic sweep` on a triaxial factor with a misspelt key: exit 2, one line naming the
+    path and the keys allowed, nothing written; without the sweep extra installed: one line
+    naming pip install "mastic[sweep]"."""
+    from app.cli import main
+    cfg = tmp_path / "sweep.toml"
+    cfg.write_text('[sweep]\nprotocol = "triaxial"\n[[factors]]\npath = "materials.aggregate.frction"\n'
+                   'values = [0.2, 0.8]\n')
+    assert main(["sweep", str(cfg), "--out", str(tmp_path / "s")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "materials.aggregate.frction" in err and "allowed: youngs_modulus" in err
+    assert not os.path.exists(tmp_path / "s")
+    import importlib.util
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "SALib" else real(name, *a))
+    assert main(["sweep", str(cfg), "--out", str(tmp_path / "s")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and 'pip install "mastic[sweep]"' in err and "SALib" in err
+
+
+def test_import_does_not_start_taichi():
+    """Importing the sweep modules and building a study's design starts no Taichi (a
+    fresh interpreter: taichi never imported)."""
+    code = ("import sys; import protocols.sweep, protocols.sweep_exec, protocols.sweep_analysis, app.sweep_cli; "
+            "from app.sweep_cli import load; s = load(None, 'friction', 'small'); "
+            "print(len(s.runs), 'taichi' in sys.modules)")
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120,
+                       env={**os.environ, "PYTHONPATH": ROOT})
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["2", "False"]
+
+
+def test_pile_study_not_available_is_one_line():
+    """`--study binder-segregation` without the pile protocol: one line saying so."""
+    from app.sweep_cli import load
+    from app.sweep_task import entries
+    if "pile" in entries():
+        pytest.skip("the pile protocol exists: the study runs")
+    with pytest.raises(MasticError, match=r"^--study = 'binder-segregation': not available: it needs the pile"):
+        load(None, "binder-segregation", "small")
+
+
+@pytest.mark.slow
+def test_friction_study_small_end_to_end(tmp_path):
+    """`mastic sweep --study friction --size small` on a 2-worker LocalCluster: two real
+    triaxial series (μ = 0.2, 0.8) complete, and the rougher stones give the larger
+    friction angle (Mohr–Coulomb φ rises with μ)."""
+    env = {**os.environ, "PYTHONPATH": ROOT}
+    r = subprocess.run([sys.executable, "-m", "app.cli", "sweep", "--study", "friction", "--size", "small",
+                        "--out", str(tmp_path / "s"), "--workers", "2", "--json", "--quiet"], cwd=ROOT, env=env,
+                       capture_output=True, text=True, timeout=1200)
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = json.loads(r.stdout)
+    assert [row["status"] for row in rows] == ["complete", "complete"]
+    assert [row["friction"] for row in rows] == [0.2, 0.8]
+    assert rows[1]["friction_angle_deg"] > rows[0]["friction_angle_deg"]
+    assert os.path.isfile(tmp_path / "s" / "main_effects_friction_angle_deg.png")
