@@ -120,8 +120,9 @@ def run_sweep(sweep, out: str, client, quiet: bool = False, retries: int = 2,
     finally:
         if bar is not None:
             bar.close()
-    table = gather(sweep, out)
-    write_results(table, out)
+        # an interrupted sweep still leaves the table of what is done ("not run" rows)
+        table = gather(sweep, out)
+        write_results(table, out)
     sens, _ = analyse(sweep, table, out, plots)
     return table, sens, outcomes
 

@@ -334,3 +334,28 @@ def test_friction_study_small_end_to_end(tmp_path):
     assert [row["friction"] for row in rows] == [0.2, 0.8]
     assert rows[1]["friction_angle_deg"] > rows[0]["friction_angle_deg"]
     assert os.path.isfile(tmp_path / "s" / "main_effects_friction_angle_deg.png")
+
+
+@pytest.mark.slow
+def test_scene_file_sweep_rebound_follows_restitution(tmp_path):
+    """A sweep of the Chung & Ooi glass-sphere impact scene (±10 m/s) over the coefficient
+    of restitution e = 0.5, 1: each run's rebound velocity of ball 0 is e × 10 m/s (± 3 %),
+    read from result.json by its dotted path."""
+    from distributed import Client, LocalCluster
+    from app.sweep_cli import run_sweep
+    from app.sweep_task import base_document, entries
+    from protocols.sweep import sweep_from_dict
+    doc = {"sweep": {"protocol": "scene", "base": os.path.join(ROOT, "assets", "scenes", "chung_ooi_1_glass.toml"),
+                     "responses": ["final.ball:0:velocity:x"]},
+           "factors": [{"path": "materials.0.restitution", "name": "restitution", "values": [0.5, 1.0]}]}
+    sweep = sweep_from_dict(doc, HERE, entries(), base_document)
+    cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0")
+    client = Client(cluster)
+    try:
+        table, _, _ = run_sweep(sweep, str(tmp_path / "s"), client, quiet=True, plots=False)
+    finally:
+        client.close()
+        cluster.close()
+    assert list(table["status"]) == ["complete", "complete"]
+    for e, v in zip(table["restitution"], table["final.ball:0:velocity:x"]):
+        assert -v == pytest.approx(10.0 * e, rel=0.03)
