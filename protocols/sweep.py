@@ -47,8 +47,7 @@ __all__ = ["Factor", "Run", "Sweep", "DESIGNS", "SEED_KEYS", "get_path", "set_pa
 DESIGNS = ("grid", "list", "lhs", "saltelli")
 
 #: the dotted path of each protocol's random seed (its replicate seed goes there)
-SEED_KEYS = {"triaxial": "specimen.seed", "penetration": "specimen.seed", "pile": "specimen.seed",
-             "specimen": "seed"}
+SEED_KEYS = {"triaxial": "specimen.seed", "penetration": "specimen.seed", "specimen": "seed"}
 
 #: the [sweep] table's keys and what they hold
 SWEEP_KEYS = {

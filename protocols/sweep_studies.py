@@ -108,8 +108,10 @@ STUDIES = {
     },
     "binder-segregation": {
         "protocol": "pile", "base": (None, None),
+        # the pile protocol's keys are not fixed yet: its binder content's path and its seed's
+        # (for replicates) are set here once protocols/segregation.py exists
         "factors": [_factor("pile.binder_content_percent", "binder_content_percent", [4.0, 6.0], [3.5, 4.5, 5.5, 6.5])],
-        "sweep": ({}, {"replicates": 2}),
+        "sweep": ({"seed_key": ""}, {"seed_key": ""}),
         "doc": "binder content of the segregation pile test against its segregation index",
     },
 }

@@ -87,7 +87,9 @@ def _run(sweep, out, client, plots=False):
 def test_two_process_workers_give_each_run_what_it_gives_alone(tmp_path, process_client):
     """6 design points × 2 seeds on two worker processes: every row's y equals the same run
     made alone (same seed) to 1e-12, each run id once, both workers used."""
-    sweep = _sweep(replicates=2)
+    sweep = _sweep(factors=[{"path": "synthetic.a", "values": [0.0, 0.5, 1.0]},
+                            {"path": "synthetic.b", "values": [0.0, 1.0]},
+                            {"path": "synthetic.duration", "values": [0.05]}], replicates=2)
     table, _, outcomes = _run(sweep, tmp_path / "s", process_client)
     assert len(table) == 12 and table["run"].is_unique and set(table["status"]) == {"complete"}
     for run, y in zip(sweep.runs, table["y"]):
@@ -100,20 +102,24 @@ def test_two_process_workers_give_each_run_what_it_gives_alone(tmp_path, process
 
 
 def test_killed_worker_loses_no_run_and_duplicates_none(tmp_path):
-    """SIGKILL one of two worker processes while it runs a run: every run ends complete
+    """SIGKILL one of two worker processes mid-run: every run of 6 ends complete
     exactly once with its own y, and the run the dead worker held was made by another."""
     from distributed import Client, LocalCluster
     from app.sweep_cli import run_sweep
-    sweep = _sweep(factors=[{"path": "synthetic.a", "values": [0.1 * k for k in range(8)]},
-                            {"path": "synthetic.duration", "values": [0.4]}])
+    sweep = _sweep(factors=[{"path": "synthetic.a", "values": [0.1 * k for k in range(6)]},
+                            {"path": "synthetic.duration", "values": [1.0]}])
     cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
     client = Client(cluster)
     killed = {}
 
     def kill_one():
+        # 0.3 s after the first run ends both workers are 0.3 s into their second 1-s run
+        while not any(os.path.isdir(tmp_path / "s" / "runs" / r.id) for r in sweep.runs):
+            time.sleep(0.02)
+        time.sleep(0.3)
         while True:
             busy = {w: ts for w, ts in client.processing().items() if ts}
-            if busy and any(os.path.isdir(tmp_path / "s" / "runs" / r.id) for r in sweep.runs):
+            if busy:
                 addr = sorted(busy)[0]
                 pid = client.run(os.getpid, workers=[addr])[addr]
                 killed.update(pid=pid, tasks=list(busy[addr]))
@@ -129,7 +135,7 @@ def test_killed_worker_loses_no_run_and_duplicates_none(tmp_path):
         client.close()
         cluster.close()
     assert killed, "no worker was killed during the sweep"
-    assert len(table) == 8 and table["run"].is_unique and set(table["status"]) == {"complete"}
+    assert len(table) == 6 and table["run"].is_unique and set(table["status"]) == {"complete"}
     for run, y in zip(sweep.runs, table["y"]):
         assert y == pytest.approx(_expected(sweep, run), abs=1e-12)
     lost = [k.split("-")[-2] for k in killed["tasks"]]
@@ -309,12 +315,11 @@ def test_import_does_not_start_taichi():
     assert r.stdout.split() == ["2", "False"]
 
 
-def test_pile_study_not_available_is_one_line():
+def test_pile_study_not_available_is_one_line(monkeypatch):
     """`--study binder-segregation` without the pile protocol: one line saying so."""
+    from app import protocol_run
     from app.sweep_cli import load
-    from app.sweep_task import entries
-    if "pile" in entries():
-        pytest.skip("the pile protocol exists: the study runs")
+    monkeypatch.delitem(protocol_run.PROTOCOLS, "pile", raising=False)
     with pytest.raises(MasticError, match=r"^--study = 'binder-segregation': not available: it needs the pile"):
         load(None, "binder-segregation", "small")
 
@@ -359,3 +364,27 @@ def test_scene_file_sweep_rebound_follows_restitution(tmp_path):
     assert list(table["status"]) == ["complete", "complete"]
     for e, v in zip(table["restitution"], table["final.ball:0:velocity:x"]):
         assert -v == pytest.approx(10.0 * e, rel=0.03)
+
+
+def _studies():
+    from protocols.sweep_studies import STUDIES
+    for name, st in STUDIES.items():
+        if st["protocol"] != "pile":
+            for size in ("small", "full"):
+                # the full shape study plans its clump shapes (trimesh): 5 s of CPU
+                slow = [pytest.mark.slow] if (name, size) == ("shape", "full") else []
+                yield pytest.param(name, size, marks=slow, id=f"{name}-{size}")
+
+
+@pytest.mark.parametrize("name, size", list(_studies()))
+def test_built_in_studies_validate(name, size):
+    """Every built-in study but the pile's, small and full: its levels pass its protocol's
+    validation, and it has Π(levels) × replicates runs (small: one seed, 2 levels a factor)."""
+    from app.sweep_cli import load
+    from protocols.sweep_studies import STUDIES
+    s = load(None, name, size)
+    levels = int(np.prod([len(f.levels) for f in s.factors]))
+    assert len(s.runs) == levels * len(s.seeds)
+    assert s.protocol == STUDIES[name]["protocol"]
+    if size == "small":
+        assert len(s.seeds) == 1 and all(len(f.levels) == 2 for f in s.factors)
