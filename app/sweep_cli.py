@@ -82,7 +82,7 @@ def client_for(scheduler: str | None, workers: int | None, processes: bool = Tru
         if workers is not None:
             raise ConfigError("--workers", workers, "sizes a local cluster only; the cluster of --scheduler has its own")
         try:
-            return Client(scheduler, timeout="20s"), None
+            return Client(scheduler, timeout="10s"), None
         except (OSError, ValueError, TimeoutError) as exc:
             raise ConfigError("--scheduler", scheduler, f"no Dask scheduler answers there ({type(exc).__name__}: "
                               f"{exc}); start one with `dask scheduler`") from None
@@ -132,6 +132,8 @@ def _sweep(args) -> int:
     sweep = load(args.config, args.study, args.size)     # bad input fails here, before any worker starts
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers", args.workers, "must be ≥ 1")
+    from protocols.sweep_exec import check_folder
+    check_folder(sweep, args.out)
     _quiet_dask()
     client, cluster = client_for(args.scheduler, args.workers)
     try:
@@ -155,8 +157,10 @@ def _sweep(args) -> int:
 
 
 def _quiet_dask() -> None:
-    """Dask's own INFO logs off stderr (the bar and the one-line messages stay readable)."""
+    """Dask's own INFO logs off stderr (the bar and the one-line messages stay readable);
+    the worker processes read the level from the environment when they start."""
     import logging
+    os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "error")
     for name in ("distributed", "distributed.scheduler", "distributed.worker"):
         logging.getLogger(name).setLevel(logging.WARNING)
     # "worker process still alive after 4 s, killing" at close: a run's Taichi exits slowly

@@ -26,7 +26,7 @@ from dem.errors import ConfigError
 
 from .sweep import Run, Sweep, get_path
 
-__all__ = ["prepare", "pending", "execute", "gather", "run_dir", "is_complete", "headline"]
+__all__ = ["check_folder", "prepare", "pending", "execute", "gather", "run_dir", "is_complete", "headline"]
 
 MANIFEST = "sweep.json"
 
@@ -46,10 +46,9 @@ def is_complete(path: str) -> bool:
     return status is not None and status.get("status") == "complete"
 
 
-def prepare(sweep: Sweep, out: str) -> None:
-    """Make (or take up again) the sweep folder ``out``: a new or empty folder gets
-    sweep.json; one holding the same sweep (same fingerprint) is resumed; anything else is
-    refused (one line naming the folder)."""
+def check_folder(sweep: Sweep, out: str) -> None:
+    """Refuse (one line naming the folder) a sweep folder ``out`` that is neither new, nor
+    empty, nor a folder of this same sweep (same fingerprint); writes nothing."""
     if os.path.exists(out) and not os.path.isdir(out):
         raise ConfigError("--out", out, "exists and is not a folder")
     path = os.path.join(out, MANIFEST)
@@ -63,6 +62,13 @@ def prepare(sweep: Sweep, out: str) -> None:
         if not isinstance(old, dict) or old.get("fingerprint") != sweep.fingerprint():
             raise ConfigError("--out", out, "holds a different sweep (its design, base config or seeds differ); "
                               "choose a new folder")
+
+
+def prepare(sweep: Sweep, out: str) -> None:
+    """Make (or take up again) the sweep folder ``out`` (``check_folder``) and write its
+    sweep.json."""
+    check_folder(sweep, out)
+    path = os.path.join(out, MANIFEST)
     os.makedirs(os.path.join(out, "runs"), exist_ok=True)
     atomic.write_text(path, json.dumps(sweep.manifest(), indent=1, default=str) + "\n")
 

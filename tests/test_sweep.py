@@ -145,14 +145,17 @@ def test_killed_worker_loses_no_run_and_duplicates_none(tmp_path):
 
 
 def test_rerun_runs_nothing_and_retries_failed_runs(tmp_path, threads_client):
-    """A finished sweep rerun makes no run; a failed run is recorded (its one-line error),
-    does not stop the others and is the only one a rerun makes again."""
+    """A finished sweep rerun makes no run (another sweep into its folder is refused); a
+    failed run is recorded (its one-line error), does not stop the others and is the only
+    one a rerun makes again."""
     sweep = _sweep()
     out = tmp_path / "s"
     first, _, made = _run(sweep, out, threads_client)
     assert len(made) == 6
     again, _, made = _run(sweep, out, threads_client)
     assert made == {} and again.drop(columns="wall_time").equals(first.drop(columns="wall_time"))
+    with pytest.raises(ConfigError, match="holds a different sweep"):    # another design, same folder
+        _run(_sweep(replicates=2), out, threads_client)
 
     failing = _sweep(factors=[{"path": "synthetic.a", "values": [0.0, 1.0]},
                               {"path": "synthetic.fail", "values": [False, True]}])
