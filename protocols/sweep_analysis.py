@@ -127,14 +127,14 @@ def sensitivity(sweep: Sweep, table):
                                        "ST", "ST_conf"])
 
 
-def _levels(sweep: Sweep, f, x):
-    """The groups a factor's main effect averages over: its levels, or for a sampled range
-    five equal-count bins (each at its mean value)."""
+def _levels(sweep: Sweep, f, x, bins: int = 5):
+    """The groups a factor's effect averages over: its levels, or for a sampled range
+    ``bins`` equal-count bins (each at its mean value)."""
     if f.levels is not None:
         order = [f.label(v) if not f.numeric else float(v) for v in f.levels]
         return x, list(dict.fromkeys(order))
     import pandas as pd
-    bins = pd.qcut(x, q=min(5, x.nunique()), duplicates="drop")
+    bins = pd.qcut(x, q=min(bins, x.nunique()), duplicates="drop")
     centre = x.groupby(bins, observed=True).transform("mean")
     return centre, sorted(centre.unique())
 
@@ -176,14 +176,15 @@ def interaction_figure(sweep: Sweep, table, response: str):
     fa, fb = by[sweep.interaction[0]], by[sweep.interaction[1]]
     done = table[(table["status"] == "complete") & table[response].notna()]
     ga, oa = _levels(sweep, fa, done[fa.name])
-    gb, ob = _levels(sweep, fb, done[fb.name])
+    gb, ob = _levels(sweep, fb, done[fb.name], bins=3)      # a sampled range: low, middle, high third
     means = done[response].groupby([ga, gb]).mean()
     fig = Figure(figsize=(5.5, 4.0))
     ax = fig.add_subplot()
     xs = np.arange(len(oa)) if not fa.numeric else np.asarray(oa, float)
     for b in ob:
-        ys = [means.get((a, b), math.nan) for a in oa]
-        ax.plot(xs, ys, marker="o", label=f"{fb.name} = {b:.3g}" if isinstance(b, float) else f"{fb.name} = {b}")
+        ys = np.array([means.get((a, b), math.nan) for a in oa], float)
+        seen = np.isfinite(ys)             # a sampled design leaves some cells empty
+        ax.plot(xs[seen], ys[seen], marker="o", label=f"{fb.name} = {b:.3g}" if isinstance(b, float) else f"{fb.name} = {b}")
     if not fa.numeric:
         ax.set_xticks(xs, [str(o) for o in oa], rotation=20, fontsize="small")
     ax.set_xlabel(fa.name)

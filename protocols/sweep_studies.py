@@ -2,7 +2,7 @@
 
 Each study is a sweep config (``[sweep]`` and ``[[factors]]``) and its base config, in two
 sizes: ``full`` (the chapter's study: AC-13 triaxial specimens of the embedded default's
-size, several levels, replicate seeds) and ``small`` (the same factors at two levels on a
+size, several levels, mostly two replicate seeds) and ``small`` (the same factors at two levels on a
 cheap specimen: a Ø40 × 40 mm AC-13 specimen of about 60 soft stones above 4.75 mm, tested
 at two confining pressures to 2 % axial strain; what CI runs end to end).
 """
@@ -74,8 +74,10 @@ STUDIES = {
     },
     "friction": {
         "protocol": "triaxial", "base": (SMALL_TRIAXIAL, FULL_TRIAXIAL),
+        # full: one seed (five series of four tests, about an hour on two shared cores); add
+        # replicates in a config of your own for the scatter between specimens
         "factors": [_factor("materials.aggregate.friction", "friction", [0.2, 0.8], [0.1, 0.3, 0.5, 0.7, 0.9])],
-        "sweep": ({}, {"replicates": 2}),
+        "sweep": ({}, {}),
         "doc": "stone–stone friction coefficient μ against c and φ",
     },
     "confinement": {
