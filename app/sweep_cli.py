@@ -160,7 +160,12 @@ def _quiet_dask() -> None:
     """Dask's own INFO logs off stderr (the bar and the one-line messages stay readable);
     the worker processes read the level from the environment when they start."""
     import logging
+    import warnings
     os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "error")
+    # a loaded machine makes a worker's start slow, which dask warns about in each worker
+    scratch = "ignore:Creating scratch directories:UserWarning"
+    warnings.filterwarnings("ignore", message="Creating scratch directories", category=UserWarning)
+    os.environ["PYTHONWARNINGS"] = ",".join(w for w in (os.environ.get("PYTHONWARNINGS"), scratch) if w)
     for name in ("distributed", "distributed.scheduler", "distributed.worker"):
         logging.getLogger(name).setLevel(logging.WARNING)
     # "worker process still alive after 4 s, killing" at close: a run's Taichi exits slowly

@@ -20,11 +20,11 @@ import time
 import numpy as np
 import pytest
 
-pytest.importorskip("distributed")
-pytest.importorskip("SALib")
+import sweep_synthetic as syn  # tests/ is on the path
+from dem.errors import ConfigError, MasticError
 
-import sweep_synthetic as syn  # noqa: E402  (tests/ is on the path)
-from dem.errors import ConfigError, MasticError  # noqa: E402
+# dask warns when a worker's scratch folder is slow to make (a loaded machine): not our bug
+pytestmark = pytest.mark.filterwarnings("ignore:Creating scratch directories:UserWarning")
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 HERE = os.path.dirname(os.path.abspath(__file__))
