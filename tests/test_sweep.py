@@ -103,12 +103,17 @@ def test_two_process_workers_give_each_run_what_it_gives_alone(tmp_path, process
 
 def test_killed_worker_loses_no_run_and_duplicates_none(tmp_path):
     """SIGKILL one of two worker processes mid-run: every run of 6 ends complete
-    exactly once with its own y, and the run the dead worker held was made by another."""
+    exactly once with its own y, and the runs the dead worker held were resubmitted once
+    (the scheduler allows no failures here) and made by another."""
     from distributed import Client, LocalCluster
     from app.sweep_cli import run_sweep
     sweep = _sweep(factors=[{"path": "synthetic.a", "values": [0.1 * k for k in range(6)]},
                             {"path": "synthetic.duration", "values": [1.0]}])
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
+    import dask
+    # no allowed failures: the scheduler gives the dead worker's runs up at once (KilledWorker)
+    # and the sweep's own resubmission makes them again
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
     client = Client(cluster)
     killed = {}
 
@@ -140,6 +145,8 @@ def test_killed_worker_loses_no_run_and_duplicates_none(tmp_path):
         assert y == pytest.approx(_expected(sweep, run), abs=1e-12)
     lost = [k.split("-")[-2] for k in killed["tasks"]]
     assert lost and all(not outcomes[r]["worker"].endswith(f":{killed['pid']}") for r in lost)
+    assert all(outcomes[r]["attempts"] == 2 for r in lost)
+    assert all(o["attempts"] == 1 for r, o in outcomes.items() if r not in lost)
     assert sorted(os.listdir(tmp_path / "s" / "runs")) == sorted([r.id for r in sweep.runs]
                                                                  + [f"{r.id}.json" for r in sweep.runs])
 
