@@ -9,7 +9,11 @@ from __future__ import annotations
 
 import os
 import socket
+import threading
 import time
+
+#: Taichi is not thread-safe: a worker of several threads makes its runs one at a time
+_ONE_RUN_AT_A_TIME = threading.Lock()
 
 #: the sweep's own kinds beside the PROTOCOLS table's: how a worker makes each
 SPECIMEN = ("protocols.specimen", "Specimen", None)
@@ -67,25 +71,29 @@ def check(entry, doc: dict, base_dir: str | None) -> None:
 
 def run_task(spec: dict) -> dict:
     """Run one sweep run (``protocols.sweep_exec.spec``) into its run directory; returns its
-    outcome: id, status (complete, failed), error (one line), wall time (s), worker."""
-    t0 = time.perf_counter()
-    out = spec["out"]
-    outcome = {"id": spec["id"], "worker": f"{socket.gethostname()}:{os.getpid()}"}
+    outcome: id, status (complete, failed), error (one line), wall time (s: the run's own,
+    not its wait for another run of the same worker), worker."""
     from protocols.sweep_exec import is_complete
-    if is_complete(out):            # a rerun of a task whose first try finished after all
-        return {**outcome, "status": "complete", "error": "", "wall_time": 0.0}
+    out = spec["out"]
+    outcome = {"id": spec["id"], "worker": f"{socket.gethostname()}:{os.getpid()}", "wall_time": None}
+    t0 = None
     try:
-        entry = spec["entry"]
-        job = make(entry, spec["document"], spec["base_dir"])
-        if tuple(entry) == SCENE:
-            from .runner import run_scene
-            run_scene(job, out, quiet=True)
-        else:
-            job.run().write(out)
+        with _ONE_RUN_AT_A_TIME:
+            if is_complete(out):            # a rerun of a task whose first try finished after all
+                return {**outcome, "status": "complete", "error": "", "wall_time": 0.0}
+            t0 = time.perf_counter()
+            entry = spec["entry"]
+            job = make(entry, spec["document"], spec["base_dir"])
+            if tuple(entry) == SCENE:
+                from .runner import run_scene
+                run_scene(job, out, quiet=True)
+            else:
+                job.run().write(out)
         outcome.update(status="complete", error="")
     except Exception as exc:        # any failure of one run is its row's error, never the sweep's
         from dem.errors import MasticError
         msg = str(exc) if isinstance(exc, MasticError) else f"{type(exc).__name__}: {exc}"
         outcome.update(status="failed", error=" ".join(msg.split()))
-    outcome["wall_time"] = time.perf_counter() - t0
+    if t0 is not None:
+        outcome["wall_time"] = time.perf_counter() - t0
     return outcome
