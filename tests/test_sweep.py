@@ -398,3 +398,44 @@ def test_built_in_studies_validate(name, size):
     assert s.protocol == STUDIES[name]["protocol"]
     if size == "small":
         assert len(s.seeds) == 1 and all(len(f.levels) == 2 for f in s.factors)
+
+
+def test_designs_have_their_defining_properties():
+    """grid: the product of the levels; list: the i-th levels together; lhs: each of the N
+    equal strata of every factor's range holds exactly one point (the Latin-hypercube
+    property; on the log scale in log(value)); saltelli: N (D + 2) points in the ranges."""
+    ranges = [{"path": "synthetic.a", "range": [0.0, 1.0]}, {"path": "synthetic.b", "range": [1e-3, 1e3], "scale": "log"}]
+    g = _sweep("grid", [{"path": "synthetic.a", "values": [0, 1, 2]}, {"path": "synthetic.b", "range": [0.0, 1.0],
+                                                                       "levels": 3}], replicates=2)
+    assert [(p["a"], p["b"]) for p in g.points] == [(a, b) for a in (0, 1, 2) for b in (0.0, 0.5, 1.0)]
+    assert len(g.runs) == 18 and [r.seed for r in g.runs[:4]] == [1, 2, 1, 2]
+    li = _sweep("list", [{"path": "synthetic.a", "values": [0, 1, 2]}, {"path": "synthetic.b", "values": [5, 6, 7]}])
+    assert [(p["a"], p["b"]) for p in li.points] == [(0, 5), (1, 6), (2, 7)]
+    n = 16
+    lhs = _sweep("lhs", ranges, samples=n)
+    a = np.array([p["a"] for p in lhs.points])
+    b = np.log10([p["b"] for p in lhs.points])
+    assert sorted(np.floor(a * n).astype(int)) == list(range(n))
+    assert sorted(np.floor((b + 3.0) / 6.0 * n).astype(int)) == list(range(n))
+    sa = _sweep("saltelli", ranges, samples=8)
+    assert len(sa.points) == 8 * (2 + 2)
+    assert all(0.0 <= p["a"] <= 1.0 and 1e-3 <= p["b"] <= 1e3 for p in sa.points)
+
+
+def test_dotted_paths_merge_tables_and_index_lists():
+    """A table value merges into the table at its path; an integer segment indexes a list;
+    a path through a value or past a list's end is a one-line error naming the path."""
+    from protocols.sweep import get_path, set_path
+    doc = {"specimen": {"particles": {"shape": "sphere", "friction": 0.5}}, "materials": [{"friction": 0.1}]}
+    set_path(doc, "specimen.particles", {"shape": "polyhedron", "n_vertices": 8})
+    assert doc["specimen"]["particles"] == {"shape": "polyhedron", "friction": 0.5, "n_vertices": 8}
+    set_path(doc, "materials.0.friction", 0.3)
+    assert get_path(doc, "materials.0.friction") == 0.3
+    set_path(doc, "triaxial.max_axial_strain", 0.02)          # a missing table is made
+    assert doc["triaxial"] == {"max_axial_strain": 0.02}
+    with pytest.raises(ConfigError, match=r"^materials\.2\.friction = '2': indexes a list of 1 entries"):
+        set_path(doc, "materials.2.friction", 0.3)
+    with pytest.raises(ConfigError, match=r"^specimen\.particles\.shape\.x = 'x': goes into a value"):
+        set_path(doc, "specimen.particles.shape.x", 1)
+    with pytest.raises(ConfigError, match=r"no such key; keys here: friction, n_vertices, shape"):
+        get_path(doc, "specimen.particles.colour")
