@@ -57,6 +57,11 @@ SHAPES = [{"shape": "sphere"}, {"shape": "ellipsoid", "elongation": 0.7, "flatne
 SHAPE_LABELS = ["sphere", "ellipsoid", "polyhedron-20", "polyhedron-8"]
 
 
+def _indenters(mm: list[int]) -> list[dict]:
+    """[penetration] tables of one indenter each, of diameters ``mm`` (mm)."""
+    return [{"indenter_diameter": d / 1000.0, "indenter_diameters": [d / 1000.0]} for d in mm]
+
+
 def _factor(path: str, name: str, small: list, full: list, labels: tuple[list, list] | None = None) -> dict:
     return {"path": path, "name": name, "values": {"small": small, "full": full},
             **({"labels": {"small": labels[0], "full": labels[1]}} if labels else {})}
@@ -103,8 +108,9 @@ STUDIES = {
     },
     "indenter": {
         "protocol": "penetration", "base": (None, None),
-        "factors": [_factor("penetration.indenter_diameter", "indenter_diameter", [0.015, 0.025],
-                            [0.010, 0.015, 0.020, 0.025, 0.030])],
+        # the embedded default tests three indenters: each run tests the one of its level
+        "factors": [_factor("penetration", "indenter_diameter_mm", _indenters([15, 25]),
+                            _indenters([10, 15, 20, 25, 30]), (["15", "25"], ["10", "15", "20", "25", "30"]))],
         "sweep": ({}, {"replicates": 2}),
         "doc": "indenter diameter D of the penetration test against Rτ and the peak load",
     },
