@@ -213,7 +213,6 @@ def _free_port() -> int:
 def test_external_scheduler_gives_the_local_cluster_table(tmp_path, threads_client):
     """`dask scheduler` and `dask worker` started here: the sweep sent to --scheduler gives
     the LocalCluster's table (same rows, y to 1e-12)."""
-    from distributed import Client
     port = _free_port()
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([ROOT, HERE, os.environ.get("PYTHONPATH", "")])}
     dask = [sys.executable, "-m", "dask"]          # the `dask` command of this interpreter
