@@ -147,9 +147,12 @@ def _sweep(args) -> int:
     counts = table["status"].value_counts().to_dict()
     print(f"{len(table)} runs: " + ", ".join(f"{v} {k}" for k, v in counts.items())
           + f" -> {os.path.abspath(args.out)}/results.csv", file=sys.stderr)
+    numeric = {f.name: f.numeric for f in sweep.factors}
     for r in dict.fromkeys(sens["response"]):
         top = sens[(sens["response"] == r) & (sens["rank"] == 1)].iloc[0]
-        print(f"{r}: most influential {top['factor']} (SRC {top['src']:+.3f}, R² {top['r2']:.2f}"
+        # a categorical factor's SRC is the root sum of squares of its levels': no sign
+        src = f"SRC {top['src']:+.3f}" if numeric[top["factor"]] else f"|SRC| {top['src']:.3f}"
+        print(f"{r}: most influential {top['factor']} ({src}, R² {top['r2']:.2f}"
               + (f", ST {top['ST']:.3f}" if math.isfinite(top["ST"]) else "") + ")", file=sys.stderr)
     if args.json:
         print(table.to_json(orient="records", indent=1, double_precision=15))
