@@ -81,7 +81,9 @@ STUDIES = {
         "protocol": "triaxial", "base": (SMALL_TRIAXIAL, FULL_TRIAXIAL),
         # full: one seed (five series of four tests, about an hour on two shared cores); add
         # replicates in a config of your own for the scatter between specimens
-        "factors": [_factor("materials.aggregate.friction", "friction", [0.2, 0.8], [0.1, 0.3, 0.5, 0.7, 0.9])],
+        # small: 0.1 and 0.5, the levels between which φ of the small specimen rises well
+        # beyond its scatter between seeds (above 0.5 the scatter is as large as the rise)
+        "factors": [_factor("materials.aggregate.friction", "friction", [0.1, 0.5], [0.1, 0.3, 0.5, 0.7, 0.9])],
         "sweep": ({}, {}),
         "doc": "stone–stone friction coefficient μ against c and φ",
     },

@@ -336,8 +336,8 @@ def test_pile_study_not_available_is_one_line(monkeypatch):
 @pytest.mark.slow
 def test_friction_study_small_end_to_end(tmp_path):
     """`mastic sweep --study friction --size small` on a 2-worker LocalCluster: two real
-    triaxial series (μ = 0.2, 0.8) complete, and the rougher stones give the larger
-    friction angle (Mohr–Coulomb φ rises with μ)."""
+    triaxial series (μ = 0.1, 0.5) complete, and the rougher stones give the larger
+    friction angle by more than the 3° that two seeds of this specimen scatter by."""
     env = {**os.environ, "PYTHONPATH": ROOT}
     r = subprocess.run([sys.executable, "-m", "app.cli", "sweep", "--study", "friction", "--size", "small",
                         "--out", str(tmp_path / "s"), "--workers", "2", "--json", "--quiet"], cwd=ROOT, env=env,
@@ -345,8 +345,8 @@ def test_friction_study_small_end_to_end(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     rows = json.loads(r.stdout)
     assert [row["status"] for row in rows] == ["complete", "complete"]
-    assert [row["friction"] for row in rows] == [0.2, 0.8]
-    assert rows[1]["friction_angle_deg"] > rows[0]["friction_angle_deg"]
+    assert [row["friction"] for row in rows] == [0.1, 0.5]
+    assert rows[1]["friction_angle_deg"] > rows[0]["friction_angle_deg"] + 3.0
     assert os.path.isfile(tmp_path / "s" / "main_effects_friction_angle_deg.png")
 
 
