@@ -104,7 +104,9 @@ STUDIES = {
     },
     "gradation": {
         "protocol": "triaxial", "base": (SMALL_TRIAXIAL, FULL_TRIAXIAL),
-        "factors": [_factor("specimen.gradation.name", "gradation", ["AC-13", "SMA-13"], ["AC-13", "AC-16", "SMA-13"])],
+        # small: not SMA-13, whose gap-graded skeleton did not compact in the Ø40 × 40 mm mould
+        # within 2 million steps (16 min); on the full Ø60 × 60 mm specimen it is not run yet
+        "factors": [_factor("specimen.gradation.name", "gradation", ["AC-13", "AC-16"], ["AC-13", "AC-16", "SMA-13"])],
         "sweep": ({}, {"replicates": 2}),
         "doc": "skeleton gradation (AC-13, AC-16, SMA-13) against c and φ",
     },
