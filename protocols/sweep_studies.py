@@ -97,6 +97,9 @@ STUDIES = {
         "doc": "confining pressure σ3 against the peak deviator stress (each run: σ3 = 0 and the level)",
     },
     "shape": {
+        # the triaxial test takes a clump specimen's stones as spheres of their sieve size at
+        # the clumps' centres, which overlap: its non-sphere runs fail ("overlap ... before the
+        # first step") until the triaxial protocol tests clump specimens
         "protocol": "triaxial", "base": (SMALL_TRIAXIAL, FULL_TRIAXIAL),
         "factors": [_factor("specimen.particles", "shape", SHAPES[::3], SHAPES, (SHAPE_LABELS[::3], SHAPE_LABELS))],
         "sweep": ({}, {"replicates": 2}),
