@@ -6,6 +6,7 @@ used when no CONFIG is given. A new protocol is one line here.
 """
 from __future__ import annotations
 
+import contextlib
 import os
 
 #: protocol name → (module, document class, name of the embedded default config text)
@@ -22,22 +23,38 @@ def is_protocol(name: str) -> bool:
 
 def load_document(name: str, config: str | None):
     """The protocol's document object from CONFIG (a TOML file) or its embedded default."""
-    import importlib
-    import tomllib
     from dem.errors import ConfigError
     from dem.scenefile import load_toml
-    module, cls, default = PROTOCOLS[name]
-    mod = importlib.import_module(module)
     if config is None:
-        return getattr(mod, cls)(tomllib.loads(getattr(mod, default))), None
+        return make_document(PROTOCOLS[name], default_document(name)), None
     if not os.path.isfile(config):
         raise ConfigError("config", config, ("is a folder" if os.path.isdir(config) else "no such file")
                           + f"; expected a {name} config (TOML)")
-    return getattr(mod, cls)(load_toml(config), base_dir=os.path.dirname(os.path.abspath(config))), config
+    return make_document(PROTOCOLS[name], load_toml(config), os.path.dirname(os.path.abspath(config))), config
 
 
-def run_protocol(name: str, config: str | None, out: str, overwrite: bool = False, quiet: bool = False) -> dict:
-    """Run protocol ``name`` into run directory ``out``; returns result.json's figures."""
+def default_document(name: str) -> dict:
+    """Protocol ``name``'s embedded default config, parsed."""
+    import importlib
+    import tomllib
+    module, _, default = PROTOCOLS[name]
+    return tomllib.loads(getattr(importlib.import_module(module), default))
+
+
+def make_document(entry, doc: dict, base_dir: str | None = None):
+    """The document object of the PROTOCOLS ``entry`` (module, class, default) for the
+    parsed config ``doc`` (validated on construction), its relative file names read from
+    ``base_dir`` (a sweep's runs make theirs this way)."""
+    import importlib
+    module, cls = entry[0], entry[1]
+    return getattr(importlib.import_module(module), cls)(doc, base_dir=base_dir)
+
+
+def run_protocol(name: str, config: str | None, out: str, overwrite: bool = False, quiet: bool = False,
+                 vtk: int | None = None) -> dict:
+    """Run protocol ``name`` into run directory ``out``; returns result.json's figures.
+    ``vtk``: VTK frames for ParaView every so many steps of each simulation of the run (the
+    specimen, each test) into the run directory's ``vtk`` folder (``app.export.vtk``)."""
     from dem.rundir import check_target
     from .rundir import sigterm_raises
     from .runner import progress_bar
@@ -55,10 +72,28 @@ def run_protocol(name: str, config: str | None, out: str, overwrite: bool = Fals
             bar["update"], bar["close"] = progress_bar(f"{name}: {label}", quiet)
         if bar["update"] is not None:
             bar["update"](done, total if total is not None else max(done, 1))
-    with sigterm_raises():
+    frames = None
+    if vtk is not None:
+        from .export.vtk import check_every
+        vtk = check_every(vtk)
+    with sigterm_raises(), contextlib.ExitStack() as stack:
+        if vtk is not None:
+            # frames go to a hidden folder beside the run directory until it is written
+            import shutil
+            from dem import atomic
+            from protocols.base import observe_chunks
+            from .export.vtk import FOLDER, VtkFrames
+            target = os.path.abspath(out)
+            os.makedirs(os.path.dirname(target), exist_ok=True)
+            tmp = atomic.make_temp_dir(os.path.dirname(target), f".{os.path.basename(target)}.vtk-")
+            stack.callback(shutil.rmtree, tmp, ignore_errors=True)
+            frames = VtkFrames(os.path.join(tmp, FOLDER), vtk)
+            stack.enter_context(observe_chunks(frames.observe))
         try:
             res = doc.run(progress=progress)
         finally:
             bar["close"]()
+        if frames is not None:
+            res.folders[FOLDER] = frames.folder
         res.write(out, overwrite=overwrite, protect=protect)
     return res.result_json()
