@@ -5,6 +5,7 @@
   mastic run SCENE.toml --out DIR    run a scene file into a run directory
   mastic run triaxial [CONFIG] --out DIR   the virtual triaxial test series: c and φ
   mastic run penetration [CONFIG] --out DIR   the uniaxial penetration test: P, Rτ, failure mode
+  mastic run pile [CONFIG] --out DIR   the segregation pile test: angle of repose, zones, Lacey index
   mastic shape ...                   aggregate shape utility (params, make, fill)
   mastic bench throughput ...        engine benchmarks (figures and JSON, not tests)
   mastic view [SCENE] [--demo]       live browser viewer (viser), prints its local address
@@ -50,6 +51,14 @@ def _run_protocol(args) -> int:
                   f"Rτ = {t['penetration_strength'] / 1e6:.4g} MPa"
                   + (f", bonds broken in shear {100 * t['shear_share']:.0f} %" if "shear_share" in t else ""))
         print(f"-> {os.path.abspath(args.out)}")
+    elif args.scene == "pile":
+        s = res["summary"]
+        z = s["zones"]
+        print(f"angle of repose {s['angle_of_repose_deg']:.1f}° ± {s['angle_of_repose_stderr_deg']:.1f}°, "
+              f"Lacey index {s['lacey_index']:.3f}, coarse ratio top/middle/toe "
+              + "/".join(f"{100 * z[k]['coarse_ratio']:.0f}" for k in ("top", "middle", "toe"))
+              + f" % (mix {100 * s['mix_coarse_ratio']:.0f} %), {s['mass_in_pile']:.3g} of {s['mass_fed']:.3g} kg "
+              f"in the pile -> {os.path.abspath(args.out)}")
     return 0
 
 
@@ -114,14 +123,14 @@ def _scene_reference() -> str:
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="mastic", description="Mastic: DEM virtual laboratory for asphalt mixtures")
     sub = p.add_subparsers(dest="command", required=True)
-    r = sub.add_parser("run", help="run a scene file or a virtual test (triaxial, penetration)",
+    r = sub.add_parser("run", help="run a scene file or a virtual test (triaxial, penetration, pile)",
                        formatter_class=argparse.RawDescriptionHelpFormatter,
                        description="Run a TOML scene file and write a run directory (config.toml, "
                                    "history.csv, result.json, checkpoint.npz, status.json); or run a virtual "
-                                   "test: `mastic run triaxial|penetration [CONFIG.toml] --out DIR` (without CONFIG, a small "
+                                   "test: `mastic run triaxial|penetration|pile [CONFIG.toml] --out DIR` (without CONFIG, a small "
                                    "embedded default).",
                        epilog=_scene_reference)
-    r.add_argument("scene", help="scene file (TOML), or a virtual test: triaxial, penetration")
+    r.add_argument("scene", help="scene file (TOML), or a virtual test: triaxial, penetration, pile")
     r.add_argument("config", nargs="?", help="the virtual test's config (TOML; default: its embedded one)")
     r.add_argument("--out", required=True, help="run directory to write")
     r.add_argument("--resume", help="checkpoint.npz of an earlier run of the same scene to continue from")

@@ -13,6 +13,7 @@ import sys
 PROTOCOLS = {
     "triaxial": ("protocols.triaxial", "TriaxialDocument", "DEFAULT_CONFIG"),
     "penetration": ("protocols.penetration", "PenetrationDocument", "DEFAULT_CONFIG"),
+    "pile": ("protocols.segregation", "PileDocument", "DEFAULT_CONFIG"),
 }
 
 

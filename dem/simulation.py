@@ -579,6 +579,44 @@ class Simulation:
         bonds; the clumps and balls after them are renumbered."""
         self._remove(np.zeros(0, np.int64), particles.ids(clumps, self.model.n_clumps, "clumps"))
 
+    def move_balls(self, balls, position, velocity=None) -> None:
+        """Move free balls (scene indices, K of them) between runs to ``position`` (K,3) m,
+        with ``velocity`` (K,3) m/s (default: at rest) and no spin: a feed releasing
+        particles parked from the start (no engine rebuild, unlike ``add_balls``). A ball
+        must touch nothing where it is and would touch no other ball where it goes (its
+        contact history would be meaningless); either is a ConfigError and nothing moves.
+        The neighbour lists are rebuilt."""
+        ids = particles.ids(balls, self.model.n_balls, "balls")
+        x = np.asarray(position, float).reshape(-1, 3)
+        v = np.zeros_like(x) if velocity is None else np.asarray(velocity, float).reshape(-1, 3)
+        order = np.argsort(np.atleast_1d(np.asarray(balls)).astype(np.int64), kind="stable")
+        x, v = x[order], v[order]
+        if x.shape[0] != ids.size or v.shape != x.shape or not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
+            raise ConfigError("move_balls.position", x.shape, f"needs one finite position and velocity per ball "
+                              f"({ids.size} distinct balls)")
+        owner = self.model.clumps.ball_clump
+        if len(owner) and (owner[ids] >= 0).any():
+            raise ConfigError("move_balls", int(ids[owner[ids] >= 0][0]), "is a clump member; only free balls move")
+        self._check_alive()
+        got = self.snapshot(("balls", "contacts"))
+        b, c = got["balls"], got["contacts"]
+        moving = np.zeros(self.model.n_balls, bool)
+        moving[ids] = True
+        touching = moving[c["i"]] | (c["j"] >= 0) & moving[np.maximum(c["j"], 0)]
+        if touching.any():
+            k = int(c["i"][touching][0]) if moving[c["i"][touching][0]] else int(c["j"][touching][0])
+            raise ConfigError("move_balls", k, "ball touches another body; only a free-flying or parked ball moves")
+        particles.overlaps(x, b["radius"][ids], b["position"][~moving], b["radius"][~moving], 0.0,
+                           "move_balls.position")
+        e = self.engine
+        slots = np.asarray(e.slot_of.to_numpy())[ids]
+        for s, xi, vi in zip(slots, x, v):
+            e.pos[int(s)] = xi.tolist()
+            e.vel[int(s)] = vi.tolist()
+            e.omega[int(s)] = [0.0, 0.0, 0.0]
+        self._reads.clear()
+        self.rebuild()
+
     def _builder(self):
         from .builder import SceneBuilder
         b = SceneBuilder()

@@ -1,0 +1,217 @@
+"""The segregation pile test (protocols/segregation.py, pile_feed.py, pile_measure.py).
+
+Measurement functions on synthetic piles (pure numpy, fast): a cone of known angle, Lacey's
+index of a fully segregated and of a random mixture, zones, the release schedule. The
+protocol: a tiny hopper pile end to end with mass conservation (fast); the angle of repose
+against friction and rolling resistance, no segregation of a one-size mix, coarse at the toe
+and fines at the top of a bimodal mix and binder lowering its segregation (slow).
+"""
+import math
+
+import numpy as np
+import pytest
+
+from protocols import pile_feed, pile_measure as pm
+
+
+# ---------------------------------------------------------------------------------------
+# Measurement functions (synthetic piles)
+# ---------------------------------------------------------------------------------------
+
+def synthetic_cone(angle_deg: float, base_radius: float, r: float, n: int, seed: int = 0):
+    """Centres of ``n`` spheres of radius ``r`` drawn uniformly in a cone of base radius
+    ``base_radius`` (m) and the given angle whose top surface (z + r) is the cone's."""
+    rng = np.random.default_rng(seed)
+    t = math.tan(math.radians(angle_deg))
+    height = base_radius * t
+    pts = []
+    while len(pts) < n:
+        p = rng.uniform([-base_radius, -base_radius, 0.0], [base_radius, base_radius, height], (4 * n, 3))
+        surface = (base_radius - np.hypot(p[:, 0], p[:, 1])) * t
+        pts.extend(p[p[:, 2] <= surface])
+    c = np.array(pts[:n])
+    c[:, 2] -= r            # the spheres' tops fill the cone
+    return c
+
+
+@pytest.mark.parametrize("angle", [25.0, 35.0])
+def test_profile_fit_recovers_the_angle_of_a_synthetic_cone(angle):
+    # 40 000 points in a 0.2 m cone: the highest in each 1 cm bin and 8 sectors lies within
+    # a few mm of the surface; the fit over 0.2–0.8 R recovers the angle within 0.5°
+    R, r = 0.2, 0.003
+    c = synthetic_cone(angle, R, r, 40_000)
+    rc, h = pm.surface_profile(c, np.full(len(c), r), (0.0, 0.0), 1.2 * R, 24, 8)
+    assert np.all(np.isnan(h[:, rc > 1.05 * R]))       # nothing beyond the base
+    fit = pm.repose_fit(rc, h, 0.2 * R, 0.8 * R)
+    assert abs(fit["angle_deg"] - angle) < 0.5
+    # the standard error is that of the fit: positive, and small beside the error bound
+    assert 0.0 < fit["stderr_deg"] < 0.5
+    assert fit["points"] == 8 * np.count_nonzero((rc >= 0.2 * R) & (rc <= 0.8 * R))
+
+
+def test_repose_fit_standard_error_matches_the_scatter_of_repeated_fits():
+    # a line with Gaussian noise: the reported standard error is the spread of the fitted
+    # angle over independent noise draws (within 15 % for 400 draws)
+    rng = np.random.default_rng(3)
+    r = np.linspace(0.02, 0.15, 30)
+    slope = -math.tan(math.radians(30.0))
+    angles, errs = [], []
+    for _ in range(400):
+        h = 0.1 + slope * r + rng.normal(0.0, 0.003, r.size)
+        f = pm.repose_fit(r, h, 0.0, 1.0)
+        angles.append(f["angle_deg"])
+        errs.append(f["stderr_deg"])
+    assert abs(np.mean(angles) - 30.0) < 0.2
+    assert np.std(angles) == pytest.approx(np.mean(errs), rel=0.15)
+
+
+def test_lacey_index_is_zero_fully_segregated_and_one_randomly_mixed():
+    rng = np.random.default_rng(5)
+    n_cells, per = 200, 40
+    cells = np.repeat(np.arange(n_cells), per)
+    masses = np.where(np.arange(n_cells * per) % 3 == 0, 2.0, 0.5)     # two particle masses
+    # fully segregated: every cell holds one kind only → exactly 0
+    coarse = cells < 70
+    assert pm.lacey_index(coarse, np.where(coarse, 2.0, 0.5), cells) == pytest.approx(0.0, abs=1e-12)
+    # a random mixture of coarse (mass 2) and fine (mass 0.5) particles: 1 on average; the
+    # mean of 100 mixtures lies within 0.002 of it; one mixture's spread is that of a variance
+    # estimated from K cells, √(2/K) σR², over σ0² − σR² (within 30 %)
+    vals = []
+    for _ in range(100):
+        c = rng.random(n_cells * per) < 0.3
+        vals.append(pm.lacey_index(c, np.where(c, 2.0, 0.5), cells))
+    assert abs(np.mean(vals) - 1.0) < 0.002
+    p = 0.3 * 2.0 / (0.3 * 2.0 + 0.7 * 0.5)                       # coarse share by mass
+    w = p * 0.5 + (1 - p) * 2.0
+    s0, sr = p * (1 - p), p * (1 - p) * w / (per * (0.3 * 2.0 + 0.7 * 0.5))
+    assert np.std(vals) == pytest.approx(math.sqrt(2.0 / n_cells) * sr / (s0 - sr), rel=0.3)
+    # cells of a third kind do not matter: shuffled cell numbers give the same index
+    c = rng.random(n_cells * per) < 0.3
+    perm = rng.permutation(n_cells)
+    assert pm.lacey_index(c, masses, perm[cells]) == pytest.approx(pm.lacey_index(c, masses, cells), rel=1e-12)
+
+
+def test_coarse_ratio_passing_and_deviation_of_a_known_sample():
+    sizes = np.array([0.012, 0.012, 0.006, 0.006, 0.006])
+    masses = np.array([2.0, 2.0, 1.0, 1.0, 2.0])
+    assert pm.coarse_ratio(sizes, masses, 0.00475) == 1.0
+    assert pm.coarse_ratio(sizes, masses, 0.0095) == pytest.approx(0.5)
+    # a particle on the opening passes it (shapes.sieve's rule)
+    assert pm.coarse_ratio(sizes, masses, 0.012) == 0.0
+    sieves = np.array([0.016, 0.0095, 0.00475, 0.00236])
+    p = pm.zone_passing(sizes, masses, sieves, 0.00475)
+    np.testing.assert_allclose(p[:3], [100.0, 50.0, 0.0])
+    assert np.isnan(p[3])                          # below the cut: not sieved
+    assert pm.deviation_sum(p, [100.0, 40.0, 5.0, 1.0]) == pytest.approx(15.0)
+
+
+def test_zones_are_bands_of_the_pile_radius_and_the_surface_layer():
+    pos = np.array([[0.01, 0, 0.05], [0.05, 0, 0.03], [0.09, 0, 0.01], [0.11, 0, 0.0], [0.05, 0, 0.0]])
+    rad = np.full(5, 0.002)
+    z = pm.zone_of(pos, rad, (0, 0), 0.1, [0.0, 0.33, 0.67, 1.0])
+    assert z.tolist() == [0, 1, 2, -1, 1]
+    # only the surface layer: the deep particle at r = 0.05 m drops out
+    prof = pm.surface_profile(pos, rad, (0, 0), 0.12, 12, 1)
+    z = pm.zone_of(pos, rad, (0, 0), 0.1, [0.0, 0.33, 0.67, 1.0], depth=0.01, profile=(prof[0], prof[1][0]))
+    assert z.tolist() == [0, 1, 2, -1, -1]
+
+
+def test_pile_radius_holds_the_given_share_of_the_mass():
+    pos = np.stack([np.linspace(0.01, 0.10, 10), np.zeros(10), np.zeros(10)], axis=1)
+    m = np.ones(10)
+    assert pm.pile_radius(pos, m, (0, 0), 0.9) == pytest.approx(0.09)
+    assert pm.pile_radius(pos, m, (0, 0), 1.0) == pytest.approx(0.10)
+
+
+def test_label_noise_of_the_coarse_ratio_is_the_binomial_spread():
+    # a zone of n particles drawn at random from a mix with coarse share p by number (equal
+    # masses): its coarse ratio spreads as √(p (1 − p) / n) (binomial), here within 15 %
+    rng = np.random.default_rng(2)
+    sizes = np.where(rng.random(2000) < 0.4, 0.012, 0.006)
+    masses = np.ones(2000)
+    zone = np.arange(2000) < 100
+    noise = pm.label_noise(lambda d, m: pm.coarse_ratio(d[zone], m[zone], 0.0095), sizes, masses, draws=400)
+    p = np.mean(sizes > 0.0095)
+    # without replacement from 2000: the finite-population factor √((N − n)/(N − 1))
+    expected = math.sqrt(p * (1 - p) / 100 * (1900 / 1999))
+    assert noise == pytest.approx(expected, rel=0.15)
+
+
+def test_release_schedule_follows_the_mass_rate():
+    masses = np.full(100, 0.01)                  # 1 kg in all
+    t = pile_feed.release_schedule(masses, 0.5, 0.02)      # 0.5 kg/s, a batch every 20 ms
+    assert np.all(np.diff(t) >= 0)
+    fed = np.array([masses[t <= tt].sum() for tt in np.arange(0, 2.2, 0.02)])
+    line = 0.5 * np.arange(0, 2.2, 0.02)
+    # the feed leads the line m = rate · t by less than one batch (0.01 kg) plus a particle
+    assert np.all(fed - np.minimum(line, 1.0) < 0.01 + 0.01 + 1e-12)
+    assert np.all(fed >= np.minimum(line, 1.0) - 1e-12)
+    assert t[-1] == pytest.approx(2.0 - 0.02, abs=0.021)
+
+
+def test_hopper_mesh_has_the_generated_outlet_angle_and_capacity():
+    feed = {"outlet_width": 0.06, "hopper_diameter": 0.16, "wall_angle": 30.0, "fill_fraction": 0.3,
+            "capacity": None}
+    h = pile_feed.hopper_geometry(feed, 0.3, 1.0e-3, 0.016)
+    tris = pile_feed.hopper_mesh(h, sections=64)
+    v = tris.reshape(-1, 3)
+    rho = np.hypot(v[:, 0], v[:, 1])
+    scale = math.sqrt(2 * math.pi / (64 * math.sin(2 * math.pi / 64)))
+    assert rho[np.isclose(v[:, 2], 0.3)].max() == pytest.approx(0.03 * scale)
+    # the cone's wall: radius grows by tan 30° per unit of height
+    cone = (v[:, 2] > 0.3 + 1e-9) & (v[:, 2] < h.z_cone - 1e-9)
+    assert not cone.any()                        # only the rings at outlet, cone top, bin top
+    assert (h.z_cone - 0.3) == pytest.approx((0.08 - 0.03) / math.tan(math.radians(30)))
+    # the capacity holds the fill at the fill fraction in the bin
+    assert math.pi * 0.08 ** 2 * h.bin_height == pytest.approx(1.0e-3 / 0.3)
+    assert h.inside([[0, 0, 0.31], [0.07, 0, 0.31], [0, 0, 0.29]]).tolist() == [True, False, False]
+
+
+# ---------------------------------------------------------------------------------------
+# Config (no Taichi)
+# ---------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("doc, key", [
+    ({"feed": {"kind": "belt"}}, "feed.kind"),
+    ({"feed": {"mass": -1.0}}, "feed.mass"),
+    ({"feed": {"outlet_width": 0.01}}, "feed.outlet_width"),          # narrower than 3 × the largest stone
+    ({"binder": {"binder_content_percent": "5"}}, "binder.binder_content_percent"),
+    ({"measure": {"zone_edges": [0.0, 0.5, 0.4, 1.0]}}, "measure.zone_edges"),
+    ({"measure": {"coarse_size": 0.02}}, "measure.coarse_size"),       # above the largest stone
+    ({"gradation": {"name": "SMA-13", "cut_size": 0.00475}, "measure": {"coarse_size": 0.004}}, "measure.coarse_size"),
+    ({"floor": {"size": 0.05}}, "floor.size"),
+    ({"pile": {"seed": 1}}, "pile"),
+    ({"materials": {"binder": {}}}, "materials"),
+    ({"feed": {"capacity": 1e-6}}, "feed.capacity"),
+])
+def test_config_errors_are_one_line_naming_the_key(doc, key):
+    from dem.errors import ConfigError
+    from protocols.segregation import PileDocument
+    with pytest.raises(ConfigError) as err:
+        PileDocument(doc)
+    msg = str(err.value)
+    assert msg.startswith(key) and "\n" not in msg
+
+
+def test_cli_refuses_a_bad_pile_config_with_one_line_and_no_output(tmp_path, capsys):
+    from app.cli import main
+    cfg = tmp_path / "pile.toml"
+    cfg.write_text('[feed]\nkind = "conveyor"\n')
+    out = tmp_path / "run"
+    assert main(["run", "pile", str(cfg), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "feed.kind" in err[0] and '"rate"' in err[0]
+    assert not out.exists()
+
+
+def test_binder_law_gives_the_stated_bond_number():
+    # k_coh from the law gives a Hertz pull-off force (dem.contact.cohesion) of Bo × the d50
+    # stone's weight between two d50 stones
+    from dem.contact.cohesion import pull_off_force
+    from protocols.segregation import cohesion_for_binder
+    d50, rho, E, nu = 0.01, 2700.0, 1e8, 0.25
+    binder = {"binder_content_percent": 5.0, "bond_number_per_percent": 0.4, "cohesion_energy_density": None}
+    k = cohesion_for_binder(binder, d50, rho, E, nu)
+    weight = rho * math.pi / 6 * d50 ** 3 * 9.81
+    assert pull_off_force(k, d50 / 4, E / (2 * (1 - nu ** 2))) == pytest.approx(2.0 * weight, rel=1e-12)
+    assert cohesion_for_binder({**binder, "binder_content_percent": 0.0}, d50, rho, E, nu) == 0.0
