@@ -75,7 +75,7 @@ def hopper_geometry(feed: dict, drop_height: float, solid_volume: float, d_max: 
     capacity ``capacity`` (m³; default: what holds the fill, ``solid_volume`` m³ of stone,
     at ``fill_fraction`` in the bin alone). The outlet must be wider than 3 d_max (narrower
     outlets arch and jam) and the capacity must hold the fill."""
-    w = feed["outlet_width"] if feed["outlet_width"] is not None else 6.0 * d_max
+    w = feed["outlet_width"] if feed["outlet_width"] is not None else 5.0 * d_max
     if w < 3.0 * d_max:
         raise ConfigError("feed.outlet_width", w, f"must be at least 3 × the largest particle ({3 * d_max:.4g} m): "
                           "a narrower outlet arches and jams")

@@ -39,10 +39,16 @@ E* = E / (2 (1 − ν²)), m50 the d50 stone's mass). So the binder's effect doe
 the (reduced) stone stiffness chosen for speed. ``binder.cohesion_energy_density`` sets
 k_coh directly instead.
 
-Stiffness: the stones' Young's modulus defaults to 1e8 Pa (real stone: 5e10 Pa), a common
-reduction for granular flows: impact overlaps stay below ~3 % of a radius at the drop's
-speeds and the critical step grows ~14-fold. No local damping (it would slow the free fall);
-dissipation comes from restitution and friction.
+Stiffness: the stones' Young's modulus defaults to 5e7 Pa (real stone: 5e10 Pa), a common
+reduction for granular flows: a Hertz impact at 2 m/s overlaps (ρv²/E)^(2/5) ≈ 3 % of a
+radius and the critical step grows (1000)^(2/5) ≈ 16-fold. No local damping (it would slow
+the free fall); dissipation comes from restitution (0.3 by default) and friction. The
+floor is rough by default (friction 0.7, rolling resistance 0.5): spheres standing for
+angular stones would otherwise roll off a smooth floor in a monolayer before a pile forms.
+
+Feed: a small pile (below a few kg) from the hopper forms a flat mound (the outlet, at
+least 3 × the largest stone wide, is wide against such a pile and the charge falls in one
+burst); the rate feed's narrow stream builds a cone, and is the embedded default.
 
 Units: SI (m, kg, s, J, Pa); angles in degrees, passing in percent, ratios as fractions.
 """
@@ -72,7 +78,7 @@ SECTIONS: dict[str, dict[str, Key]] = {
                     min_open=True),
         "drop_height": Key("float", 0.3, "m", "height of the outlet (hopper) or spout (rate) above the floor",
                            min=0.0, min_open=True),
-        "outlet_width": Key("float", None, "m", "hopper outlet diameter (default: 6 × the largest particle)",
+        "outlet_width": Key("float", None, "m", "hopper outlet diameter (default: 5 × the largest particle)",
                             min=0.0, min_open=True),
         "hopper_diameter": Key("float", None, "m", "diameter of the hopper's bin (default: 2 × the outlet, at least "
                                "6 × the largest particle)", min=0.0, min_open=True),
@@ -86,8 +92,8 @@ SECTIONS: dict[str, dict[str, Key]] = {
         "gate_speed": Key("float", 1.0, "m/s", "speed of the slide gate as it opens", min=0.0, min_open=True),
         "hopper_friction": Key("float", 0.3, "-", "stone–hopper friction coefficient (the gate is frictionless)",
                                min=0.0),
-        "mass_rate": Key("float", 1.0, "kg/s", "rate feed: mass rate of the stream", min=0.0, min_open=True),
-        "spout_width": Key("float", None, "m", "rate feed: spout diameter (default: 4 × the largest particle)",
+        "mass_rate": Key("float", 0.5, "kg/s", "rate feed: mass rate of the stream", min=0.0, min_open=True),
+        "spout_width": Key("float", None, "m", "rate feed: spout diameter (default: 3 × the largest particle)",
                            min=0.0, min_open=True),
         "exit_speed": Key("float", 0.5, "m/s", "rate feed: downward speed of the particles leaving the spout",
                           min=0.0),
@@ -97,9 +103,9 @@ SECTIONS: dict[str, dict[str, Key]] = {
     "floor": {
         "size": Key("float", None, "m", "side of the square floor (default: 4 × the drop height, at least "
                     "0.3 m)", min=0.0, min_open=True),
-        "friction": Key("float", 0.5, "-", "stone–floor friction coefficient", min=0.0),
-        "rolling_friction": Key("float", None, "-", "stone–floor rolling resistance (default: the stones')",
-                                min=0.0),
+        "friction": Key("float", 0.7, "-", "stone–floor friction coefficient (a rough floor)", min=0.0),
+        "rolling_friction": Key("float", 0.5, "-", "stone–floor rolling resistance (a rough floor: the first "
+                                "stones stay where they land, as angular stones do)", min=0.0),
     },
     "binder": {
         "binder_content_percent": Key("float", 0.0, "%", "binder content by mass of mix (0: dry aggregate)",
@@ -111,13 +117,14 @@ SECTIONS: dict[str, dict[str, Key]] = {
     },
     "materials.aggregate": {
         "density": Key("float", 2700.0, "kg/m³", "density of the stones", min=0.0, min_open=True),
-        "youngs_modulus": Key("float", 1.0e8, "Pa", "Young's modulus (reduced for the flow; real stone 5e10)",
+        "youngs_modulus": Key("float", 5.0e7, "Pa", "Young's modulus (reduced for the flow; real stone 5e10)",
                               min=0.0, min_open=True),
         "poisson_ratio": Key("float", 0.25, "-", "Poisson's ratio", min=-1.0, max=0.5, min_open=True),
         "friction": Key("float", 0.5, "-", "stone–stone friction coefficient", min=0.0),
         "rolling_friction": Key("float", 0.1, "-", "stone–stone rolling resistance μr (PFC rrlinear): spheres "
                                 "standing for angular stones", min=0.0),
-        "restitution": Key("float", 0.5, "-", "coefficient of restitution", min=0.0, max=1.0, min_open=True),
+        "restitution": Key("float", 0.3, "-", "coefficient of restitution (coated stones: lower than clean rock's "
+                           "0.5–0.8)", min=0.0, max=1.0, min_open=True),
     },
     "measure": {
         "bin_width": Key("float", None, "m", "width of the profile's radial bins (default: the largest particle)",
@@ -278,7 +285,7 @@ class PileTest(Protocol):
             self.spout_r = self.hopper.r_out
         else:
             self.hopper = None
-            w = feed["spout_width"] if feed["spout_width"] is not None else 4.0 * self.d_max
+            w = feed["spout_width"] if feed["spout_width"] is not None else 3.0 * self.d_max
             if w < 2.0 * self.d_max:
                 raise ConfigError("feed.spout_width", w, f"must be at least 2 × the largest particle "
                                   f"({2 * self.d_max:.4g} m)")
@@ -312,7 +319,7 @@ class PileTest(Protocol):
                                 restitution=mat["restitution"]))
         b.add_material(Material("gate", model="hertz", density=7800.0, youngs_modulus=mat["youngs_modulus"],
                                 poisson_ratio=mat["poisson_ratio"], friction=0.0, restitution=mat["restitution"]))
-        rf = mat["rolling_friction"] if fl["rolling_friction"] is None else fl["rolling_friction"]
+        rf = fl["rolling_friction"]
         b.set_pair("stone", "floor", friction=fl["friction"], rolling_friction=rf)
         b.set_pair("stone", "steel", friction=feed["hopper_friction"], rolling_friction=0.0)
         b.set_pair("stone", "gate", friction=0.0, rolling_friction=0.0)
@@ -342,6 +349,9 @@ class PileTest(Protocol):
         sim = Simulation(b.finalize(energy=False), Settings(gravity=(0.0, 0.0, -G), safety=cfg["run"]["safety"],
                                                            body_forces=rate))
         self.mass_total = float(self.sample.masses.sum())
+        self.chunk_steps = cfg["run"]["chunk_steps"]
+        if rate:     # checks at least twice a release interval: the stream keeps to its rate
+            self.chunk_steps = max(1, min(self.chunk_steps, int(0.5 * feed["release_interval"] / sim.dt)))
         self.parked = np.zeros(n, bool)
         if rate:
             m = sim.snapshot(("balls",))["balls"]["mass"]
@@ -522,7 +532,7 @@ class PileTest(Protocol):
         return out
 
     HISTORY = ["time", "mass_fed", "mass_in_pile", "mass_in_flight", "pile_height", "pile_radius",
-               "angle_of_repose_deg", "lacey_index", "coarse_ratio_top", "coarse_ratio_middle", "coarse_ratio_toe",
+               "angle_of_repose_deg", "lacey_index", "segregation_index", "coarse_ratio_top", "coarse_ratio_middle", "coarse_ratio_toe",
                "deviation_sum_top", "deviation_sum_middle", "deviation_sum_toe", "kinetic_energy"]
 
     def _history_row(self, sim) -> list[float]:
@@ -531,7 +541,7 @@ class PileTest(Protocol):
         a = m["accounting"]
         z = m["zones"]
         return [sim.time, a["total"] - a["feed"], a["pile"], a["in_flight"], m["pile_height"], m["pile_radius"],
-                m["repose"]["angle_deg"], m["lacey_index"], z["top"]["coarse_ratio"], z["middle"]["coarse_ratio"],
+                m["repose"]["angle_deg"], m["lacey_index"], segregation_index(m), z["top"]["coarse_ratio"], z["middle"]["coarse_ratio"],
                 z["toe"]["coarse_ratio"], z["top"]["deviation_sum"], z["middle"]["deviation_sum"],
                 z["toe"]["deviation_sum"], self.kinetic_energy(sim)]
 
@@ -546,7 +556,7 @@ class PileTest(Protocol):
             "angle_of_repose_deg": rep["angle_deg"], "angle_of_repose_stderr_deg": rep["stderr_deg"],
             "profile_points_fitted": rep["points"],
             "mass_in_pile": a["pile"], "mass_fed": a["total"] - a["feed"], "mass_total": a["total"],
-            "lacey_index": m["lacey_index"], "segregation_index": 1.0 - m["lacey_index"],
+            "lacey_index": m["lacey_index"], "segregation_index": segregation_index(m),
             "zones": m["zones"], "mix_passing_percent": m["mix_passing_percent"],
             "mix_coarse_ratio": m["mix_coarse_ratio"], "sieves_mm": [float(round(v, 9)) for v in
                                                                      self.gradation.sieves_mm],
@@ -590,6 +600,13 @@ class PileTest(Protocol):
                               summary(sim), self.stopped_by, document=document)
 
 
+def segregation_index(m: dict) -> float:
+    """(CR_toe − CR_top) / CR_mix (-): the coarse-ratio contrast between toe and top relative
+    to the mix (0: none; > 0: coarse stones at the toe, fines at the top)."""
+    z = m["zones"]
+    return (z["toe"]["coarse_ratio"] - z["top"]["coarse_ratio"]) / m["mix_coarse_ratio"]
+
+
 def _d50(sizes, masses) -> float:
     o = np.argsort(sizes)
     c = np.cumsum(np.asarray(masses)[o])
@@ -603,7 +620,9 @@ def _profile_plot(rc, h, fit, R, cfg):
         ax = fig.add_subplot()
         for k in range(h.shape[0]):
             ax.plot(1e3 * rc, 1e3 * h[k], ".", color="0.6", ms=3, label="sectors" if k == 0 else None)
-        ax.plot(1e3 * rc, 1e3 * np.nanmean(h, axis=0), "-", color="tab:blue", label="mean profile")
+        seen = np.isfinite(h).sum(axis=0)
+        mean = np.where(seen > 0, np.nansum(h, axis=0) / np.maximum(seen, 1), np.nan)
+        ax.plot(1e3 * rc, 1e3 * mean, "-", color="tab:blue", label="mean profile")
         if math.isfinite(fit["angle_deg"]):
             lo, hi = cfg["fit_range"]
             x = np.array([lo, hi]) * R
@@ -645,22 +664,24 @@ def _history_plot(hist: Table):
 # `mastic run pile`
 # ---------------------------------------------------------------------------------------
 
-#: the embedded default of `mastic run pile` (no CONFIG): 1 kg of SMA-13 above 4.75 mm from
-#: the hopper, dry; a few minutes on two cores
+#: the embedded default of `mastic run pile` (no CONFIG): 1 kg of SMA-13 above 4.75 mm fed
+#: at 0.5 kg/s from 0.2 m, dry; a few minutes on two cores. A small pile: the hopper's burst
+#: (kind = "hopper") flattens it (README), the stream builds a cone
 DEFAULT_CONFIG = """\
 seed = 1
 [gradation]
 name = "SMA-13"
 cut_size = 0.00475        # m: finer aggregate is mastic
 [feed]
-kind = "hopper"
-mass = 0.5                # kg of particles
-drop_height = 0.3         # m, outlet above the floor
+kind = "rate"             # or "hopper"
+mass = 1.0                # kg of particles
+drop_height = 0.2         # m, spout above the floor
+mass_rate = 0.5           # kg/s
 [binder]
 binder_content_percent = 0.0
 [materials.aggregate]
 friction = 0.5
-rolling_friction = 0.1
+rolling_friction = 0.3    # spheres standing for angular stones
 """
 
 

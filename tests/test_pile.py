@@ -215,3 +215,212 @@ def test_binder_law_gives_the_stated_bond_number():
     weight = rho * math.pi / 6 * d50 ** 3 * 9.81
     assert pull_off_force(k, d50 / 4, E / (2 * (1 - nu ** 2))) == pytest.approx(2.0 * weight, rel=1e-12)
     assert cohesion_for_binder({**binder, "binder_content_percent": 0.0}, d50, rho, E, nu) == 0.0
+
+
+# ---------------------------------------------------------------------------------------
+# The protocol end to end
+# ---------------------------------------------------------------------------------------
+
+#: one size: 9.5–10 mm spheres (a user curve: all of the mass in one narrow fraction)
+ONE_SIZE = {"sieves_mm": [10.0, 9.5], "passing_percent": [100.0, 0.0], "cut_size": 0.0095}
+#: bimodal: 70 % of the mass 11–13.2 mm, 30 % 4.75–5.5 mm
+BIMODAL = {"sieves_mm": [13.2, 11.0, 5.5, 4.75], "passing_percent": [100.0, 30.0, 30.0, 0.0], "cut_size": 0.00475}
+
+
+def tiny(kind: str, **more) -> dict:
+    """A pile of ~60 spheres of 9.5–10 mm dropped 0.1 m: seconds, not a real pile."""
+    doc = {"seed": 3, "gradation": dict(ONE_SIZE), "feed": {"kind": kind, "mass": 0.08, "drop_height": 0.1,
+                                                             "gate_open_time": 0.05, "mass_rate": 0.4},
+           "floor": {"size": 0.3, "rolling_friction": 0.5},
+           "measure": {"coarse_size": 0.00975, "history_interval": 0.05, "noise_draws": 20},
+           "run": {"max_time": 0.6}}
+    for k, v in more.items():
+        doc.setdefault(k, {}).update(v)
+    return doc
+
+
+def check_accounting(test, res):
+    """Every particle in exactly one place; the masses add up to the sample's, and the zones'
+    sieve masses to each zone's and to the pile's."""
+    st = test.state(test.sim)
+    m = test.measure(st)
+    acc = m["accounting"]
+    on = st["floor"]
+    classes = [st["feed"], st["flight"], st["off"], on & ~m["pile_mask"], m["pile_mask"]]
+    assert np.array_equal(np.sum(classes, axis=0), np.ones(len(st["mass"]), int))
+    total = float(test.sample.masses.sum())
+    assert acc["total"] == total
+    # the engine's masses are the sampled ones (kg)
+    np.testing.assert_allclose(test.sim.snapshot(("balls",))["balls"]["mass"], test.sample.masses, rtol=1e-12)
+    parts = acc["feed"] + acc["in_flight"] + acc["off_floor"] + acc["floor_outside_pile"] + acc["pile"]
+    assert parts == pytest.approx(total, rel=1e-12)
+    assert sum(acc["zones"].values()) + acc["pile_outside_zones"] == pytest.approx(acc["pile"], rel=1e-12)
+    # the zones' sieve analyses: the mass retained between sieves, summed over the zones and
+    # the rest, is the sample's
+    sieves = test.gradation.sieves
+    for name, z in res.summary["zones"].items():
+        if z["mass"] > 0:
+            p = np.asarray(z["passing_percent"], float)
+            assert p[0] == pytest.approx(100.0) and np.all(np.diff(p[np.isfinite(p)]) <= 1e-9)
+    assert res.summary["mass_fed"] == pytest.approx(total - acc["feed"], rel=1e-12)
+    return acc, sieves
+
+
+@pytest.mark.parametrize("kind", ["hopper", "rate"])
+def test_tiny_pile_end_to_end_conserves_mass_and_writes_the_contract(kind, tmp_path):
+    import json
+    from protocols.segregation import PileDocument
+    doc = PileDocument(tiny(kind))
+    res = doc.run()
+    acc, _ = check_accounting(doc.test, res)
+    s = res.summary
+    for k in ("angle_of_repose_deg", "angle_of_repose_stderr_deg", "mass_in_pile", "mass_fed", "lacey_index"):
+        assert k in s
+    assert set(s["zones"]) == {"top", "middle", "toe"}
+    for z in s["zones"].values():
+        assert {"coarse_ratio", "passing_percent", "mass"} <= set(z)
+        assert len(z["passing_percent"]) == 2
+    # the feed emptied: everything was fed
+    assert s["feed_empty"] and s["mass_fed"] == pytest.approx(s["mass_total"], rel=1e-12)
+    hist = res.history
+    fed = hist.column("mass_fed")
+    assert np.all(np.diff(fed) >= -1e-15) and fed[-1] == pytest.approx(s["mass_total"], rel=1e-12)
+    if kind == "rate":
+        # the stream follows its mass rate (0.4 kg/s) to within a batch (10 ms) and a particle
+        t = hist.column("time")
+        m1 = float(doc.test.sample.masses.max())
+        due = np.minimum(0.4 * t, s["mass_total"])
+        assert np.all(np.abs(fed - due) <= 0.4 * 0.01 + m1 + 1e-12)
+        # Simulation.move_balls refuses a ball that touches something, or a place where it
+        # would overlap another ball; nothing moves
+        from dem.errors import ConfigError
+        sim = doc.test.sim
+        before = sim.snapshot(("balls",))["balls"]["position"].copy()
+        c = sim.snapshot(("contacts",))["contacts"]
+        with pytest.raises(ConfigError, match="move_balls.*touches"):
+            sim.move_balls([int(c["i"][0])], [[0.0, 0.0, 0.5]])
+        np.testing.assert_array_equal(sim.snapshot(("balls",))["balls"]["position"], before)
+        # a fresh scene: every ball parked, none touching; one onto another's place is refused
+        fresh = PileDocument(tiny(kind)).test
+        sim2 = fresh.build()
+        parked = sim2.snapshot(("balls",))["balls"]["position"].copy()
+        with pytest.raises(ConfigError, match="move_balls.position.*overlap"):
+            sim2.move_balls([0], [parked[1]])
+        np.testing.assert_array_equal(sim2.snapshot(("balls",))["balls"]["position"], parked)
+        sim2.move_balls([0], [[0.0, 0.0, 0.2]], [[0.0, 0.0, -1.0]])
+        np.testing.assert_allclose(sim2.snapshot(("balls",))["balls"]["velocity"][0], [0, 0, -1.0])
+    out = res.write(str(tmp_path / "run"))
+    with open(f"{out}/result.json") as fh:
+        r = json.load(fh)
+    assert r["protocol"] == "pile" and r["summary"]["mass_fed"] == s["mass_fed"]
+    import os
+    for f in ("history.csv", "profile.png", "zone_gradations.png", "segregation_history.png", "config.toml"):
+        assert os.path.isfile(os.path.join(out, f))
+    # the written config reruns: the same document back
+    import tomllib
+    with open(f"{out}/config.toml", "rb") as fh:
+        again = PileDocument(tomllib.load(fh))
+    assert again.config["feed"] == doc.config["feed"]
+
+
+# ---------------------------------------------------------------------------------------
+# Verification (slow): piles of a few hundred spheres from a gentle stream
+# ---------------------------------------------------------------------------------------
+
+def pile(gradation: dict, mass: float, coarse_size: float, friction=0.5, rolling=0.3, binder=0.0, seed=1):
+    """A pile fed at 0.5 kg/s from 0.15 m (the rate feed: a cone even at a few hundred
+    spheres; the hopper's burst flattens so small a pile)."""
+    from protocols.segregation import PileDocument
+    doc = PileDocument({"seed": seed, "gradation": dict(gradation),
+                        "feed": {"kind": "rate", "mass": mass, "drop_height": 0.15, "mass_rate": 0.5},
+                        "binder": {"binder_content_percent": binder},
+                        "materials": {"aggregate": {"friction": friction, "rolling_friction": rolling}},
+                        "measure": {"coarse_size": coarse_size}, "run": {"max_time": 6.0}})
+    res = doc.run()
+    assert res.summary["settled"], res.stopped_by
+    check_accounting(doc.test, res)
+    return res.summary
+
+
+@pytest.fixture(scope="module")
+def one_size_piles():
+    """Monodisperse-like spheres (9.5–10 mm), 0.4 kg (about 300), three contact laws."""
+    return {(f, r): pile(ONE_SIZE, 0.4, 0.00975, friction=f, rolling=r)
+            for f, r in ((0.2, 0.05), (0.6, 0.05), (0.6, 0.3))}
+
+
+@pytest.mark.slow   # three piles, about 10 min on the loaded 2-core machine
+def test_angle_of_repose_rises_with_friction_and_rolling_resistance(one_size_piles):
+    a = {k: (s["angle_of_repose_deg"], s["angle_of_repose_stderr_deg"]) for k, s in one_size_piles.items()}
+    for k, (angle, se) in a.items():
+        assert math.isfinite(angle) and 0.0 < se < 5.0, (k, angle, se)
+    # each rise is more than twice the combined standard error of the two fits
+    for lo, hi in (((0.2, 0.05), (0.6, 0.05)), ((0.6, 0.05), (0.6, 0.3))):
+        d = a[hi][0] - a[lo][0]
+        assert d > 2.0 * math.hypot(a[hi][1], a[lo][1]), (lo, hi, a)
+
+
+@pytest.mark.slow   # shares the piles of the test above
+def test_one_size_mix_shows_no_segregation_within_its_sampling_noise(one_size_piles):
+    # "coarse" is the upper half of one narrow fraction (9.75–10 mm against 9.5–9.75 mm):
+    # each zone's coarse ratio lies within 3 standard deviations of the permutation noise
+    # (the particles shuffled among their places) of the mix's
+    s = one_size_piles[(0.6, 0.3)]
+    for name, z in s["zones"].items():
+        noise = s["noise"][f"{name}_coarse_ratio"]
+        assert abs(z["coarse_ratio"] - s["mix_coarse_ratio"]) < 3.0 * noise, (name, z["coarse_ratio"], noise)
+    assert abs(s["lacey_index"] - 1.0) < 3.0 * s["noise"]["lacey_index"] + 0.02
+
+
+@pytest.fixture(scope="module")
+def bimodal_piles():
+    """The bimodal mix (70 % 11–13.2 mm, 30 % 4.75–5.5 mm by mass), 0.5 kg, dry and with
+    5 % binder (Bond number 5)."""
+    return {b: pile(BIMODAL, 0.5, 0.0095, binder=b) for b in (0.0, 5.0)}
+
+
+@pytest.mark.slow   # two piles of ~950 spheres, about 15 min on the loaded 2-core machine
+def test_bimodal_mix_segregates_coarse_to_the_toe_and_binder_lowers_it(bimodal_piles):
+    dry, wet = bimodal_piles[0.0], bimodal_piles[5.0]
+    z, mix = dry["zones"], dry["mix_coarse_ratio"]
+    # coarse enrichment at the toe, fines at the top, each beyond 2 standard deviations of
+    # the permutation noise of that zone's coarse ratio
+    assert z["toe"]["coarse_ratio"] - mix > 2.0 * dry["noise"]["toe_coarse_ratio"], (z, dry["noise"])
+    assert mix - z["top"]["coarse_ratio"] > 2.0 * dry["noise"]["top_coarse_ratio"], (z, dry["noise"])
+    # the binder (cohesion) lowers the segregation index (toe − top contrast over the mix)
+    assert wet["cohesion_energy_density"] > 0.0
+    assert wet["segregation_index"] < dry["segregation_index"] - 2.0 * math.hypot(
+        dry["noise"]["toe_coarse_ratio"], dry["noise"]["top_coarse_ratio"]) / mix, (dry["segregation_index"],
+                                                                                    wet["segregation_index"])
+
+
+def test_pile_runs_live_in_the_viewer_and_plots_its_history(tmp_path):
+    """`mastic view pile CONFIG` (null backend): the tiny hopper pile to its end; the plot
+    panel's history holds the test's own rows; the command line colours it by size."""
+    import tomli_w
+    from app.viewer import NullViewer, RunSession
+    from app.viewer.cli import _protocol, configure_parser
+    from app.viewer.pile import COLUMNS, PLOT, PileProtocol
+    cfg = tmp_path / "pile.toml"
+    cfg.write_text(tomli_w.dumps(tiny("hopper")))
+    args = configure_parser(__import__("argparse").ArgumentParser()).parse_args(["pile", str(cfg)])
+    proto, name = _protocol(args)
+    assert isinstance(proto, PileProtocol) and name == "pile"
+    v = NullViewer(nice=0)
+    s = RunSession(proto, v, rate=10.0, autostart=True)
+
+    def script(s):
+        assert s.wait_state("finished", 600)
+        return s.call(lambda sim: (proto.test, sim)).result(60)
+    try:
+        test, sim = s.drive(script, timeout=60)
+        v.wait_drawn(timeout=30)
+    finally:
+        v.close()
+    assert not v.errors
+    assert v.info.curves[PLOT] == list(COLUMNS[:4])
+    rows = np.array(test.rows, float)
+    assert len(rows) >= 3
+    for c in COLUMNS[:4]:
+        np.testing.assert_array_equal(v.history.column(c), rows[:, test.HISTORY.index(c)])
+    assert test.feed_empty(sim)

@@ -119,6 +119,20 @@ def _triaxial(args) -> int:
     return 0
 
 
+def _pile(args) -> int:
+    from .protocols import PILE_MASSES, pile_bench, pile_report
+    from .throughput import write_json
+    sizes = [s.strip() for s in args.sizes.split(",") if s.strip()]
+    for s in sizes or [args.sizes]:
+        if s not in PILE_MASSES:
+            raise ConfigError("--sizes", s, "allowed: " + ", ".join(PILE_MASSES) + " (comma-separated)")
+    res = pile_bench(sizes)
+    print(pile_report(res))
+    if args.json:
+        write_json(args.json, res)
+    return 0
+
+
 def add_subcommand(sub) -> None:
     b = sub.add_parser("bench", help="benchmarks (figures printed and written as JSON)")
     bs = b.add_subparsers(dest="bench", required=True)
@@ -175,3 +189,7 @@ def add_subcommand(sub) -> None:
                    "(comma-separated): peak error and wall time against the smallest")
     x.add_argument("--json", help="write the figures to this JSON file")
     x.set_defaults(func=_triaxial)
+    q = bs.add_parser("pile", help="wall time of the default segregation pile and of a 10 kg one")
+    q.add_argument("--sizes", default="default,10kg", help="piles, comma-separated: default, 10kg (default both)")
+    q.add_argument("--json", help="write the figures to this JSON file")
+    q.set_defaults(func=_pile)

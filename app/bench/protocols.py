@@ -180,3 +180,48 @@ def triaxial_report(res: dict) -> str:
         lines.append(f"  safety {r['safety']:<5g} dt {r['dt']:.3g} s  peak {r['peak_deviator_stress'] / 1e6:.4g} MPa "
                      f"({100 * r['peak_error']:+.2f} %)  wall × {r['wall_time_ratio']:.2f}")
     return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------------------
+# mastic bench pile
+# ---------------------------------------------------------------------------------------
+
+#: the piles of ``mastic bench pile``: the embedded default's mass and a 10 kg one (kg)
+PILE_MASSES = {"default": None, "10kg": 10.0}
+
+
+def pile_bench(sizes=("default", "10kg")) -> dict:
+    """Wall time, steps and particle-steps per second of the embedded default pile
+    (``mastic run pile``) and of the same at 10 kg, in this process (Taichi's compile
+    included in the wall time, as a user's run has it; ``run_wall_time`` is the stepping)."""
+    import tomllib
+    from protocols.segregation import DEFAULT_CONFIG, PileDocument
+    base = tomllib.loads(DEFAULT_CONFIG)
+    rows = []
+    with bench_progress("bench pile", [1.0 if s == "default" else 10.0 for s in sizes]) as bar:
+        for size in sizes:
+            doc = {k: (dict(v) if isinstance(v, dict) else v) for k, v in base.items()}
+            if PILE_MASSES[size] is not None:
+                doc["feed"] = {**doc["feed"], "mass": PILE_MASSES[size]}
+            with bar.run(f"pile {size}"):
+                d = PileDocument(doc)
+                res, wall = _timed(d)
+            n, steps = int(res.run["balls"]), int(res.run["steps"])
+            s = res.summary
+            rows.append({"size": size, "mass": d.config["feed"]["mass"], "particles": n, "steps": steps,
+                         "simulated_time": res.run["simulated_time"], "wall_time": wall,
+                         "run_wall_time": res.run["wall_time"], "dt": res.run["dt"],
+                         "particle_steps_per_second": n * steps / res.run["wall_time"],
+                         "angle_of_repose_deg": s["angle_of_repose_deg"], "lacey_index": s["lacey_index"],
+                         "settled": s["settled"]})
+    return {"benchmark": "pile", "runs": rows, "machine": _machine()}
+
+
+def pile_report(res: dict) -> str:
+    lines = ["segregation pile (the embedded default of `mastic run pile`, SMA-13 spheres above 4.75 mm):"]
+    for r in res["runs"]:
+        lines.append(f"  {r['size']:<8} {r['mass']:6.3g} kg {r['particles']:>7} spheres {r['steps']:>9} steps "
+                     f"{r['simulated_time']:.3g} s simulated in {r['wall_time']:.1f} s "
+                     f"({r['particle_steps_per_second']:.3g} particle-steps/s), angle {r['angle_of_repose_deg']:.1f}°"
+                     + ("" if r["settled"] else " (not settled)"))
+    return "\n".join(lines)

@@ -6,6 +6,8 @@
   mastic view triaxial [CONFIG]    the virtual triaxial test of a `mastic run triaxial` config
                                    (default: the embedded one), test after test, with σ1 − σ3
                                    and σ3 against εa live in the plot panel
+  mastic view pile [CONFIG]        the segregation pile test of a `mastic run pile` config,
+                                   coloured by size fraction, the segregation history plotted
   mastic view --play RUN.viser     play a recording back (viser's static client)
 
 The viewer binds to 127.0.0.1 unless ``--host`` says otherwise (with a warning) and prints
@@ -28,8 +30,8 @@ PRIORITIES = {"idle": 20, "low": 10, "normal": 0}
 
 
 def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    p.add_argument("scene", nargs="?", help="scene file (TOML), or triaxial; default: the built-in demo")
-    p.add_argument("config", nargs="?", help="with triaxial: its config (TOML; default: the embedded one)")
+    p.add_argument("scene", nargs="?", help="scene file (TOML), or triaxial, or pile; default: the built-in demo")
+    p.add_argument("config", nargs="?", help="with triaxial or pile: its config (TOML; default: the embedded one)")
     p.add_argument("--demo", action="store_true", help="run the built-in demo (the default without SCENE)")
     p.add_argument("--balls", type=int, default=2000, help="demo: number of spheres (default 2000)")
     p.add_argument("--duration", type=float, default=None, help="simulated time in s (demo default 0.5)")
@@ -66,9 +68,12 @@ def _protocol(args):
     if args.scene == "triaxial" and not args.demo and not os.path.isfile(args.scene):
         from .triaxial import TriaxialProtocol
         return TriaxialProtocol(args.config), "triaxial"
+    if args.scene == "pile" and not args.demo and not os.path.isfile(args.scene):
+        from .pile import PileProtocol
+        return PileProtocol(args.config), "pile"
     if args.config is not None:
         from dem.errors import ConfigError
-        raise ConfigError("config", args.config, "only `mastic view triaxial CONFIG` takes a second argument")
+        raise ConfigError("config", args.config, "only `mastic view triaxial|pile CONFIG` takes a second argument")
     if args.scene and not args.demo:
         proto = SceneFileProtocol(args.scene)
         if args.duration is not None:
@@ -112,10 +117,12 @@ def run(args) -> int:
     from .protocol import sources
     from .session import RunSession
     proto, name = _protocol(args)
-    srcs = sources(args.scene if not args.demo and name != "triaxial" else None)
-    if name == "triaxial":
-        srcs["triaxial"] = lambda: proto
-    opts = DisplayOptions(color_by=args.color_by)
+    srcs = sources(args.scene if not args.demo and name not in ("triaxial", "pile") else None)
+    if name in ("triaxial", "pile"):
+        srcs[name] = lambda: proto
+    # the pile's segregation is what one watches: coloured by size unless asked otherwise
+    color_by = "size fraction" if name == "pile" and args.color_by == "material" else args.color_by
+    opts = DisplayOptions(color_by=color_by)
     if args.headless_steps is not None:
         return _headless(args, proto, name, srcs, opts)
     from .viser_backend import ViserViewer
