@@ -11,7 +11,8 @@ synthetic piles.
   every (r, h) point of the profile between two radii (the slope, not one point), its
   standard error from the fit's residuals: se(b) = √(s² / Σ(r − r̄)²), s² = Σe² / (n − 2);
   the angle is atan(−b) and its standard error se(b) / (1 + b²) (rad → degrees).
-* ``pile_radius``: the radius about the axis that holds a given share of the pile's mass.
+* ``pile_radius``: the radius about the axis that holds a given share of the pile's mass;
+  ``cone_foot``: the pile radius as the foot of the fitted cone, iterated from it.
 * ``zone_of``: which zone (top, middle, toe: bands of r / R) a particle belongs to.
 * ``coarse_ratio``: the mass share of particles coarser than a size (retained on it).
 * ``deviation_sum``: Σ |P_zone − P_mix| over the sieves (percentage points).
@@ -36,7 +37,7 @@ import numpy as np
 
 from .gradation import PASS_RTOL, sieve_analysis
 
-__all__ = ["ZONES", "surface_profile", "repose_fit", "pile_radius", "zone_of", "coarse_ratio", "deviation_sum",
+__all__ = ["ZONES", "surface_profile", "repose_fit", "cone_foot", "pile_radius", "zone_of", "coarse_ratio", "deviation_sum",
            "lacey_index", "lacey_cells", "label_noise", "zone_passing"]
 
 #: the zones, inner to outer
@@ -90,6 +91,22 @@ def repose_fit(r, heights, r_lo: float, r_hi: float) -> dict:
     out.update(angle_deg=math.degrees(math.atan(-b)), stderr_deg=math.degrees(se_b / (1.0 + b * b)),
                slope=b, intercept=a)
     return out
+
+
+def cone_foot(r, heights, r0: float, lo: float, hi: float, rounds: int = 3) -> tuple[float, dict]:
+    """The pile radius R (m) as the foot of its fitted cone, and the fit: from a first
+    estimate ``r0`` (m), the profile is fitted between lo·R and hi·R (``repose_fit``) and R
+    becomes the radius where the line meets the floor, −a/b, kept within [r0/2, 2 r0]
+    (a scattered skirt of stones does not stretch R, nor does a flat fit run it away);
+    ``rounds`` times. R = r0 when the fit fails."""
+    R = float(r0)
+    fit = repose_fit(r, heights, lo * R, hi * R) if R > 0 else repose_fit(r, heights, 0.0, -1.0)
+    for _ in range(rounds):
+        if not (math.isfinite(fit["slope"]) and fit["slope"] < 0.0):
+            break
+        R = min(max(-fit["intercept"] / fit["slope"], 0.5 * r0), 2.0 * r0)
+        fit = repose_fit(r, heights, lo * R, hi * R)
+    return R, fit
 
 
 def pile_radius(position, masses, centre, share: float) -> float:

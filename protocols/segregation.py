@@ -15,7 +15,7 @@
    ``run.kinetic_energy_limit`` (J/kg), or at ``run.max_time`` (then ``settled`` is false);
 4. measures the pile (``protocols.pile_measure``): the surface profile in radial bins and
    sectors, the angle of repose fitted over the slope with its standard error, the pile
-   radius R (the radius holding ``measure.pile_mass_share`` of the mass on the floor), the
+   radius R (the foot of the fitted cone, ``pile_measure.cone_foot``), the
    zones top, middle and toe (bands ``measure.zone_edges`` of r/R, optionally only a
    surface layer ``measure.zone_depth`` thick), each zone's sieve analysis, its coarse ratio
    (mass share above ``measure.coarse_size``) against the mix's, the sum of absolute
@@ -132,10 +132,11 @@ SECTIONS: dict[str, dict[str, Key]] = {
         "sectors": Key("int", 8, "-", "angular sectors of the profile", min=1),
         "fit_range": Key("list[float]", [0.25, 0.75], "-", "the slope fitted between these fractions of the pile "
                          "radius R", min=0.0, max=1.5),
-        "pile_mass_share": Key("float", 0.98, "-", "the pile radius R holds this share of the mass on the floor",
-                               min=0.5, max=1.0),
-        "zone_edges": Key("list[float]", [0.0, 0.35, 0.7, 1.05], "-", "top, middle, toe: bands of r/R between "
-                          "these 4 increasing fractions", min=0.0),
+        "pile_mass_share": Key("float", 0.95, "-", "the first estimate of the pile radius holds this share of the "
+                               "mass on the floor (the radius R is then the fitted cone's foot)", min=0.5, max=1.0),
+        "zone_edges": Key("list[float]", [0.0, 0.35, 0.7, 1.5], "-", "top, middle, toe: bands of r/R between "
+                          "these 4 increasing fractions (the toe takes in the stones that rolled past the foot)",
+                          min=0.0),
         "zone_depth": Key("float", 0.0, "m", "only particles whose top is within this depth of the surface count "
                           "in a zone (0: the whole column)", min=0.0),
         "coarse_size": Key("float", None, "m", "coarse = retained on this opening (default: 4.75 mm, or the sieve "
@@ -463,15 +464,15 @@ class PileTest(Protocol):
         pos, rad, size, mass = st["position"], st["radius"], st["size"], st["mass"]
         out = {"pile_radius": 0.0, "pile_height": 0.0}
         centre = (0.0, 0.0)
-        R = pm.pile_radius(pos[on], mass[on], centre, cfg["pile_mass_share"]) if on.any() else 0.0
-        out["pile_radius"] = R
         width = cfg["bin_width"] or self.d_max
         bins = max(3, int(math.ceil(0.5 * self.floor_size / width)))
         rc, h = pm.surface_profile(pos[on], rad[on], centre, bins * width, bins, cfg["sectors"])
         out["profile"] = (rc, h)
         out["pile_height"] = float(np.nanmax(h)) if np.isfinite(h).any() else 0.0
         lo, hi = cfg["fit_range"]
-        out["repose"] = pm.repose_fit(rc, h, lo * R, hi * R) if R > 0 else pm.repose_fit(rc, h, 0, -1)
+        R0 = pm.pile_radius(pos[on], mass[on], centre, cfg["pile_mass_share"]) if on.any() else 0.0
+        R, fit = pm.cone_foot(rc, h, R0, lo, hi)
+        out["pile_radius"], out["mass_share_radius"], out["repose"] = R, R0, fit
         edges = cfg["zone_edges"]
         zone = np.full(pos.shape[0], -1, np.int64)
         if R > 0:

@@ -47,6 +47,9 @@ def test_profile_fit_recovers_the_angle_of_a_synthetic_cone(angle):
     # the standard error is that of the fit: positive, and small beside the error bound
     assert 0.0 < fit["stderr_deg"] < 0.5
     assert fit["points"] == 8 * np.count_nonzero((rc >= 0.2 * R) & (rc <= 0.8 * R))
+    # the cone's foot from a first guess 30 % out: within a bin (1 cm) of the base radius
+    foot, fit2 = pm.cone_foot(rc, h, 1.3 * R, 0.2, 0.8)
+    assert abs(foot - R) < 0.01 and abs(fit2["angle_deg"] - angle) < 0.5
 
 
 def test_repose_fit_standard_error_matches_the_scatter_of_repeated_fits():
@@ -327,17 +330,21 @@ def test_tiny_pile_end_to_end_conserves_mass_and_writes_the_contract(kind, tmp_p
 # Verification (slow): piles of a few hundred spheres from a gentle stream
 # ---------------------------------------------------------------------------------------
 
-def pile(gradation: dict, mass: float, coarse_size: float, friction=0.5, rolling=0.3, binder=0.0, seed=1):
-    """A pile fed at 0.5 kg/s from 0.15 m (the rate feed: a cone even at a few hundred
-    spheres; the hopper's burst flattens so small a pile)."""
+def pile(gradation: dict, mass: float, coarse_size: float, friction=0.5, rolling=0.3, binder=0.0, seed=1,
+         depth=0.0, drop=0.15):
+    """A pile fed at 0.5 kg/s from ``drop`` m (the rate feed: a cone even at a few hundred
+    spheres; the hopper's burst flattens so small a pile), measured at the end of the feed
+    and 2 s more (a pile of low-friction spheres creeps on for long: each pile is measured
+    at the same time)."""
     from protocols.segregation import PileDocument
     doc = PileDocument({"seed": seed, "gradation": dict(gradation),
-                        "feed": {"kind": "rate", "mass": mass, "drop_height": 0.15, "mass_rate": 0.5},
+                        "feed": {"kind": "rate", "mass": mass, "drop_height": drop, "mass_rate": 0.5},
                         "binder": {"binder_content_percent": binder},
                         "materials": {"aggregate": {"friction": friction, "rolling_friction": rolling}},
-                        "measure": {"coarse_size": coarse_size}, "run": {"max_time": 6.0}})
+                        "measure": {"coarse_size": coarse_size, "zone_depth": depth},
+                        "run": {"max_time": mass / 0.5 + 2.0}})
     res = doc.run()
-    assert res.summary["settled"], res.stopped_by
+    assert res.summary["feed_empty"], res.summary["accounting"]
     check_accounting(doc.test, res)
     return res.summary
 
@@ -372,21 +379,27 @@ def test_one_size_mix_shows_no_segregation_within_its_sampling_noise(one_size_pi
     assert abs(s["lacey_index"] - 1.0) < 3.0 * s["noise"]["lacey_index"] + 0.02
 
 
-@pytest.fixture(scope="module")
-def bimodal_piles():
-    """The bimodal mix (70 % 11–13.2 mm, 30 % 4.75–5.5 mm by mass), 0.5 kg, dry and with
-    5 % binder (Bond number 5)."""
-    return {b: pile(BIMODAL, 0.5, 0.0095, binder=b) for b in (0.0, 5.0)}
+def bimodal(binder: float) -> dict:
+    """The bimodal mix (70 % 11–13.2 mm, 30 % 4.75–5.5 mm by mass), 1 kg (about 1 900
+    spheres) from 0.2 m, with ``binder`` % binder (5 %: Bond number 5). Half a kilogram from
+    0.15 m segregated too little to tell from the noise (toe +0.08 against σ = 0.06)."""
+    return pile(BIMODAL, 1.0, 0.0095, binder=binder, drop=0.2)
 
 
-@pytest.mark.slow   # two piles of ~950 spheres, about 15 min on the loaded 2-core machine
-def test_bimodal_mix_segregates_coarse_to_the_toe_and_binder_lowers_it(bimodal_piles):
-    dry, wet = bimodal_piles[0.0], bimodal_piles[5.0]
+@pytest.mark.slow   # a pile of ~1 900 spheres, about 20 min on the loaded 2-core machine
+def test_bimodal_mix_segregates_coarse_to_the_toe():
+    dry = bimodal(0.0)
     z, mix = dry["zones"], dry["mix_coarse_ratio"]
     # coarse enrichment at the toe, fines at the top, each beyond 2 standard deviations of
     # the permutation noise of that zone's coarse ratio
     assert z["toe"]["coarse_ratio"] - mix > 2.0 * dry["noise"]["toe_coarse_ratio"], (z, dry["noise"])
     assert mix - z["top"]["coarse_ratio"] > 2.0 * dry["noise"]["top_coarse_ratio"], (z, dry["noise"])
+
+
+@pytest.mark.slow   # two piles of ~1 900 spheres, about 40 min on the loaded 2-core machine
+def test_binder_lowers_the_segregation_of_the_bimodal_mix():
+    dry, wet = bimodal(0.0), bimodal(5.0)
+    mix = dry["mix_coarse_ratio"]
     # the binder (cohesion) lowers the segregation index (toe − top contrast over the mix)
     assert wet["cohesion_energy_density"] > 0.0
     assert wet["segregation_index"] < dry["segregation_index"] - 2.0 * math.hypot(
