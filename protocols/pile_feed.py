@@ -168,10 +168,11 @@ def release_schedule(masses: np.ndarray, mass_rate: float, interval: float) -> n
 
 
 def spout_positions(radii: np.ndarray, spout_radius: float, z: float, rng: np.random.Generator,
-                    others: tuple[np.ndarray, np.ndarray] | None = None, attempts: int = 200) -> np.ndarray | None:
-    """Centres (K, 3) m for spheres of ``radii`` in the spout's disc (radius ``spout_radius``
-    m, at height z, stacked upwards by a diameter when the disc is crowded) overlapping
-    neither each other nor ``others`` (centres, radii); None when they do not fit."""
+                    others: tuple[np.ndarray, np.ndarray] | None = None, attempts: int = 200) -> np.ndarray:
+    """Centres (K, 3) m for the first K of the spheres of ``radii`` that fit in the spout's
+    disc (radius ``spout_radius`` m, at height z, stacked upwards by a diameter when the
+    disc is crowded) overlapping neither each other nor ``others`` (centres, radii); the
+    rest wait for the next release (a backlog never grows into a batch that cannot fit)."""
     from scipy.spatial import cKDTree
     placed_x, placed_r = [], []
     ox, orad = (np.zeros((0, 3)), np.zeros(0)) if others is None else others
@@ -192,7 +193,7 @@ def spout_positions(radii: np.ndarray, spout_radius: float, z: float, rng: np.ra
             ok = x
             break
         if ok is None:
-            return None
+            break
         placed_x.append(ok)
         placed_r.append(r)
     return np.array(placed_x).reshape(-1, 3)

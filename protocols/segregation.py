@@ -395,14 +395,15 @@ class PileTest(Protocol):
         near &= ~self.parked
         x = pile_feed.spout_positions(b["radius"][ids], self.spout_r, self.config["feed"]["drop_height"], self._rng,
                                       (b["position"][near], b["radius"][near]))
-        if x is None:               # the spout is crowded: the batch waits for the next check
+        if not len(x):              # the spout is crowded: the batch waits for the next check
             return
+        ids = ids[:len(x)]
         v = np.tile([0.0, 0.0, -self.config["feed"]["exit_speed"]], (len(ids), 1))
         for i in ids:
             sim.set_body_force(int(i), [0.0, 0.0, 0.0])
         sim.move_balls(ids, x, v)
         self.parked[ids] = False
-        self.next_release = due
+        self.next_release = k0 + len(ids)
 
     def feed_empty(self, sim, balls=None) -> bool:
         """Whether no particle is left in the feed (hopper or parked)."""

@@ -390,6 +390,8 @@ def bimodal(binder: float) -> dict:
 def test_bimodal_mix_segregates_coarse_to_the_toe():
     dry = bimodal(0.0)
     z, mix = dry["zones"], dry["mix_coarse_ratio"]
+    print("bimodal dry:", {k: z[k]["coarse_ratio"] for k in z}, "mix", mix, "noise", dry["noise"],
+          "segregation index", dry["segregation_index"])
     # coarse enrichment at the toe, fines at the top, each beyond 2 standard deviations of
     # the permutation noise of that zone's coarse ratio
     assert z["toe"]["coarse_ratio"] - mix > 2.0 * dry["noise"]["toe_coarse_ratio"], (z, dry["noise"])
@@ -437,3 +439,17 @@ def test_pile_runs_live_in_the_viewer_and_plots_its_history(tmp_path):
     for c in COLUMNS[:4]:
         np.testing.assert_array_equal(v.history.column(c), rows[:, test.HISTORY.index(c)])
     assert test.feed_empty(sim)
+
+
+def test_spout_places_what_fits_and_leaves_the_rest_waiting():
+    # a disc of radius 15 mm for spheres of 5 mm: a few per layer, four layers of tries; a
+    # batch of 40 cannot all fit, the first ones placed do not overlap each other or others
+    rng = np.random.default_rng(1)
+    radii = np.full(40, 0.005)
+    others = (np.array([[0.0, 0.0, 0.105]]), np.array([0.005]))
+    x = pile_feed.spout_positions(radii, 0.015, 0.1, rng, others)
+    assert 1 <= len(x) < 40
+    d = np.linalg.norm(x[:, None] - x[None], axis=2) + np.eye(len(x))
+    assert d.min() >= 0.01 - 1e-12
+    assert np.all(np.linalg.norm(x - others[0][0], axis=1) >= 0.01 - 1e-12)
+    assert np.all(np.hypot(x[:, 0], x[:, 1]) <= 0.01 + 1e-12)
