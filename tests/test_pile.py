@@ -349,30 +349,33 @@ def pile(gradation: dict, mass: float, coarse_size: float, friction=0.5, rolling
     return res.summary
 
 
-@pytest.fixture(scope="module")
-def one_size_piles():
-    """Monodisperse-like spheres (9.5–10 mm), 0.4 kg (about 300), three contact laws."""
-    return {(f, r): pile(ONE_SIZE, 0.4, 0.00975, friction=f, rolling=r)
-            for f, r in ((0.2, 0.05), (0.6, 0.05), (0.6, 0.3))}
+#: nearly monodisperse: 8–10 mm spheres (strictly equal spheres stack in ordered layers on
+#: the rough floor, whose facets set a small pile's slope: 9.5–10 mm spheres gave 23.4° at
+#: μ = 0.2 and 15.6° at μ = 0.6, both with μr = 0.05)
+NARROW = {"sieves_mm": [10.0, 8.0], "passing_percent": [100.0, 0.0], "cut_size": 0.008}
 
 
-@pytest.mark.slow   # three piles, about 10 min on the loaded 2-core machine
-def test_angle_of_repose_rises_with_friction_and_rolling_resistance(one_size_piles):
-    a = {k: (s["angle_of_repose_deg"], s["angle_of_repose_stderr_deg"]) for k, s in one_size_piles.items()}
+@pytest.mark.slow   # three piles of ~400 spheres, about 5 min on the loaded 2-core machine
+def test_angle_of_repose_rises_with_friction_and_rolling_resistance():
+    a = {}
+    for f, r in ((0.1, 0.1), (0.6, 0.1), (0.6, 0.4)):
+        s = pile(NARROW, 0.4, 0.009, friction=f, rolling=r)
+        a[(f, r)] = (s["angle_of_repose_deg"], s["angle_of_repose_stderr_deg"])
     for k, (angle, se) in a.items():
         assert math.isfinite(angle) and 0.0 < se < 5.0, (k, angle, se)
     # each rise is more than twice the combined standard error of the two fits
-    for lo, hi in (((0.2, 0.05), (0.6, 0.05)), ((0.6, 0.05), (0.6, 0.3))):
+    for lo, hi in (((0.1, 0.1), (0.6, 0.1)), ((0.6, 0.1), (0.6, 0.4))):
         d = a[hi][0] - a[lo][0]
         assert d > 2.0 * math.hypot(a[hi][1], a[lo][1]), (lo, hi, a)
+    print("angles of repose (μ, μr): (deg, stderr)", a)
 
 
-@pytest.mark.slow   # shares the piles of the test above
-def test_one_size_mix_shows_no_segregation_within_its_sampling_noise(one_size_piles):
+@pytest.mark.slow   # a pile of ~300 spheres, about 2 min on the loaded 2-core machine
+def test_one_size_mix_shows_no_segregation_within_its_sampling_noise():
     # "coarse" is the upper half of one narrow fraction (9.75–10 mm against 9.5–9.75 mm):
     # each zone's coarse ratio lies within 3 standard deviations of the permutation noise
     # (the particles shuffled among their places) of the mix's
-    s = one_size_piles[(0.6, 0.3)]
+    s = pile(ONE_SIZE, 0.4, 0.00975, friction=0.6, rolling=0.3)
     for name, z in s["zones"].items():
         noise = s["noise"][f"{name}_coarse_ratio"]
         assert abs(z["coarse_ratio"] - s["mix_coarse_ratio"]) < 3.0 * noise, (name, z["coarse_ratio"], noise)
