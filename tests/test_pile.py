@@ -355,7 +355,7 @@ def pile(gradation: dict, mass: float, coarse_size: float, friction=0.5, rolling
 NARROW = {"sieves_mm": [10.0, 8.0], "passing_percent": [100.0, 0.0], "cut_size": 0.008}
 
 
-@pytest.mark.slow   # three piles of ~400 spheres, about 5 min on the loaded 2-core machine
+@pytest.mark.slow   # three piles of ~400 spheres: 2 min 53 s on the loaded 2-core machine
 def test_angle_of_repose_rises_with_friction_and_rolling_resistance():
     a = {}
     for f, r in ((0.1, 0.1), (0.6, 0.1), (0.6, 0.4)):
@@ -370,7 +370,7 @@ def test_angle_of_repose_rises_with_friction_and_rolling_resistance():
     print("angles of repose (μ, μr): (deg, stderr)", a)
 
 
-@pytest.mark.slow   # a pile of ~300 spheres, about 2 min on the loaded 2-core machine
+@pytest.mark.slow   # a pile of ~300 spheres: 65 s on the loaded 2-core machine
 def test_one_size_mix_shows_no_segregation_within_its_sampling_noise():
     # "coarse" is the upper half of one narrow fraction (9.75–10 mm against 9.5–9.75 mm):
     # each zone's coarse ratio lies within 3 standard deviations of the permutation noise
@@ -389,7 +389,7 @@ def bimodal(binder: float) -> dict:
     return pile(BIMODAL, 1.0, 0.0095, binder=binder, drop=0.2)
 
 
-@pytest.mark.slow   # a pile of ~1 900 spheres, about 20 min on the loaded 2-core machine
+@pytest.mark.slow   # a pile of ~1 900 spheres: this and the binder test 13 min 40 s on the loaded machine
 def test_bimodal_mix_segregates_coarse_to_the_toe():
     dry = bimodal(0.0)
     z, mix = dry["zones"], dry["mix_coarse_ratio"]
@@ -401,7 +401,7 @@ def test_bimodal_mix_segregates_coarse_to_the_toe():
     assert mix - z["top"]["coarse_ratio"] > 2.0 * dry["noise"]["top_coarse_ratio"], (z, dry["noise"])
 
 
-@pytest.mark.slow   # two piles of ~1 900 spheres, about 40 min on the loaded 2-core machine
+@pytest.mark.slow   # two piles of ~1 900 spheres (see above)
 def test_binder_lowers_the_segregation_of_the_bimodal_mix():
     dry, wet = bimodal(0.0), bimodal(5.0)
     mix = dry["mix_coarse_ratio"]
