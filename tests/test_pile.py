@@ -6,6 +6,7 @@ protocol: a tiny hopper pile end to end with mass conservation (fast); the angle
 against friction and rolling resistance, no segregation of a one-size mix, coarse at the toe
 and fines at the top of a bimodal mix and binder lowering its segregation (slow).
 """
+import functools
 import math
 
 import numpy as np
@@ -382,6 +383,7 @@ def test_one_size_mix_shows_no_segregation_within_its_sampling_noise():
     assert abs(s["lacey_index"] - 1.0) < 3.0 * s["noise"]["lacey_index"] + 0.02
 
 
+@functools.lru_cache(maxsize=None)      # the two tests share the dry pile in one session
 def bimodal(binder: float) -> dict:
     """The bimodal mix (70 % 11–13.2 mm, 30 % 4.75–5.5 mm by mass), 1 kg (about 1 900
     spheres) from 0.2 m, with ``binder`` % binder (5 %: Bond number 5). Half a kilogram from
