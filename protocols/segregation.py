@@ -55,7 +55,6 @@ Units: SI (m, kg, s, J, Pa); angles in degrees, passing in percent, ratios as fr
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 

@@ -123,10 +123,12 @@ STUDIES = {
     },
     "binder-segregation": {
         "protocol": "pile", "base": (None, None),
-        # the pile protocol's keys are not fixed yet: its binder content's path and its seed's
-        # (for replicates) are set here once protocols/segregation.py exists
-        "factors": [_factor("pile.binder_content_percent", "binder_content_percent", [4.0, 6.0], [3.5, 4.5, 5.5, 6.5])],
-        "sweep": ({"seed_key": ""}, {"seed_key": ""}),
+        # the pile's embedded default (1 kg of SMA-13, rate feed); 5 % binder lowered the
+        # segregation index of a bimodal mix from 0.41 to −0.01 (tests/test_pile.py)
+        "factors": [_factor("binder.binder_content_percent", "binder_content_percent", [0.0, 5.0],
+                            [0.0, 2.0, 4.0, 6.0])],
+        "sweep": ({"seed_key": "seed", "responses": ["segregation_index", "angle_of_repose_deg"]},
+                  {"seed_key": "seed", "replicates": 2, "responses": ["segregation_index", "angle_of_repose_deg"]}),
         "doc": "binder content of the segregation pile test against its segregation index",
     },
 }

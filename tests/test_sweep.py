@@ -378,16 +378,15 @@ def test_scene_file_sweep_rebound_follows_restitution(tmp_path):
 def _studies():
     from protocols.sweep_studies import STUDIES
     for name, st in STUDIES.items():
-        if st["protocol"] != "pile":
-            for size in ("small", "full"):
-                # the full shape study plans its clump shapes (trimesh): 5 s of CPU
-                slow = [pytest.mark.slow] if (name, size) == ("shape", "full") else []
-                yield pytest.param(name, size, marks=slow, id=f"{name}-{size}")
+        for size in ("small", "full"):
+            # the full shape study plans its clump shapes (trimesh): 5 s of CPU
+            slow = [pytest.mark.slow] if (name, size) == ("shape", "full") else []
+            yield pytest.param(name, size, marks=slow, id=f"{name}-{size}")
 
 
 @pytest.mark.parametrize("name, size", list(_studies()))
 def test_built_in_studies_validate(name, size):
-    """Every built-in study but the pile's, small and full: its levels pass its protocol's
+    """Every built-in study, small and full: its levels pass its protocol's
     validation, and it has Π(levels) × replicates runs (small: one seed, 2 levels a factor)."""
     from app.sweep_cli import load
     from protocols.sweep_studies import STUDIES
