@@ -28,3 +28,24 @@ def hertz_reference(E1, nu1, E2, nu2, R_eff, m_eff, v):
     return delta, force, duration
 
 
+
+
+def serve_to_end(proto):
+    """Serve a viewer session of protocol ``proto`` (null backend) until it finishes;
+    returns (its test, that test's simulation, the viewer, the session), the viewer closed
+    and free of errors."""
+    from app.viewer import NullViewer, RunSession
+    v = NullViewer(nice=0)
+    s = RunSession(proto, v, rate=10.0, autostart=True)
+
+    def script(s):
+        assert s.wait_state("finished", 600)
+        return s.call(lambda sim: (proto.test, sim)).result(60)
+
+    try:
+        test, sim = s.drive(script, timeout=60)
+        v.wait_drawn(timeout=30)
+    finally:
+        v.close()
+    assert not v.errors
+    return test, sim, v, s

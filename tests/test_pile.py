@@ -418,26 +418,15 @@ def test_pile_runs_live_in_the_viewer_and_plots_its_history(tmp_path):
     """`mastic view pile CONFIG` (null backend): the tiny hopper pile to its end; the plot
     panel's history holds the test's own rows; the command line colours it by size."""
     import tomli_w
-    from app.viewer import NullViewer, RunSession
     from app.viewer.cli import _protocol, configure_parser
+    from helpers import serve_to_end
     from app.viewer.pile import COLUMNS, PLOT, PileProtocol
     cfg = tmp_path / "pile.toml"
     cfg.write_text(tomli_w.dumps(tiny("hopper")))
     args = configure_parser(__import__("argparse").ArgumentParser()).parse_args(["pile", str(cfg)])
     proto, name = _protocol(args)
     assert isinstance(proto, PileProtocol) and name == "pile"
-    v = NullViewer(nice=0)
-    s = RunSession(proto, v, rate=10.0, autostart=True)
-
-    def script(s):
-        assert s.wait_state("finished", 600)
-        return s.call(lambda sim: (proto.test, sim)).result(60)
-    try:
-        test, sim = s.drive(script, timeout=60)
-        v.wait_drawn(timeout=30)
-    finally:
-        v.close()
-    assert not v.errors
+    test, sim, v, _ = serve_to_end(proto)
     assert v.info.curves[PLOT] == list(COLUMNS[:4])
     rows = np.array(test.rows, float)
     assert len(rows) >= 3

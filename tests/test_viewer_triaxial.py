@@ -5,11 +5,11 @@ radius and length."""
 import numpy as np
 import pytest
 
-from app.viewer import NullViewer, RunSession
 from app.viewer.frame import DisplayOptions, compose
 from app.viewer.triaxial import PLOT, TriaxialProtocol
 from dem.materials import Material
 from protocols.triaxial import DEFAULT_CONFIG, Packing
+from helpers import serve_to_end
 
 STONE = Material(name="stone", model="linear", density=2700.0, normal_stiffness=1e6, shear_stiffness=1e6,
                  friction=0.5, restitution=0.5)
@@ -24,24 +24,6 @@ def lattice(r=0.0025, layers=4, mould=0.0125):
     pts = [np.column_stack([x[keep], y[keep], np.full(keep.sum(), r * (2 * k + 1))]) for k in range(layers)]
     pos = np.concatenate(pts)
     return Packing(pos, np.full(len(pos), r), mould, 2 * r * layers, STONE)
-
-
-def _run(proto):
-    """Serve a session of ``proto`` to its end; (its last test, that test's simulation, the viewer)."""
-    v = NullViewer(nice=0)
-    s = RunSession(proto, v, rate=10.0, autostart=True)
-
-    def script(s):
-        assert s.wait_state("finished", 600)
-        return s.call(lambda sim: (proto.test, sim)).result(60)
-
-    try:
-        test, sim = s.drive(script, timeout=60)
-        v.wait_drawn(timeout=30)
-    finally:
-        v.close()
-    assert not v.errors
-    return test, sim, v, s
 
 
 def _check_plot_and_rings(test, v, s, strain):
@@ -68,7 +50,7 @@ def _check_plot_and_rings(test, v, s, strain):
 def test_one_triaxial_test_runs_live_and_plots_its_table():
     """The default config's second confining pressure (0.1 MPa), two rings."""
     proto = TriaxialProtocol(packing=lattice(), test=2, rings=2, max_axial_strain=0.003)
-    test, sim, v, s = _run(proto)
+    test, sim, v, s = serve_to_end(proto)
     assert test.config["confining_pressure"] == 1e5 and sim is test.sim
     _check_plot_and_rings(test, v, s, 0.003)
 
@@ -80,7 +62,7 @@ def test_triaxial_series_runs_live_test_after_test(tmp_path):
     spec = DEFAULT_CONFIG.split("[triaxial]")[0]
     cfg.write_text(spec + "[triaxial]\nconfining_pressures = [1.0e5, 2.0e5]\n")
     proto = TriaxialProtocol(str(cfg), packing=lattice(), test=0, rings=2, max_axial_strain=0.002)
-    test, sim, v, s = _run(proto)
+    test, sim, v, s = serve_to_end(proto)
     # both tests ran, each in its own simulation; the session shows the last one
     assert [t.config["confining_pressure"] for t in proto.done] == [1e5, 2e5]
     assert proto.done[-1] is test and sim is test.sim and proto.done[0].sim is not sim
